@@ -1,0 +1,242 @@
+"""Sparse symmetric factorisations behind one small interface.
+
+Backends, fastest first:
+
+``pardiso``
+    MKL PARDISO through ``pypardiso`` (symmetric indefinite, ``mtype=-2``). It
+    reports the inertia (numbers of positive and negative pivots), which the
+    Newton minimiser uses to detect an indefinite Hessian.
+``cholmod``
+    CHOLMOD through ``cholespy``: Cholesky, so positive definiteness is known
+    from whether it succeeds.
+``splu``
+    scipy's SuperLU, always available, slowest; it cannot tell the inertia.
+
+Measured on the R_p = 60 lattice Hessian (32,943 unknowns, 1.27M non-zeros) on
+the 2-core development machine: pardiso 0.30 s, cholmod 2.5 s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+class NotPositiveDefinite(np.linalg.LinAlgError):
+    """Raised by :func:`factorize` with ``require_pd=True`` on an indefinite matrix."""
+
+
+class SingularFactorization(np.linalg.LinAlgError):
+    """Raised when the factorisation breaks down."""
+
+
+def available_backends() -> list[str]:
+    out = []
+    try:
+        import pypardiso  # noqa: F401
+
+        out.append("pardiso")
+    except Exception:  # noqa: BLE001 - an optional backend may fail in many ways
+        pass
+    try:
+        import cholespy  # noqa: F401
+
+        out.append("cholmod")
+    except Exception:  # noqa: BLE001
+        pass
+    out.append("splu")
+    return out
+
+
+class Factorization:
+    """A factorised symmetric matrix.
+
+    Attributes
+    ----------
+    backend : str
+    n_positive, n_negative : int or None
+        Inertia, when the backend knows it.
+    """
+
+    def __init__(self, backend, solve, n_positive=None, n_negative=None):
+        self.backend = backend
+        self._solve = solve
+        self.n_positive = n_positive
+        self.n_negative = n_negative
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        x = self._solve(np.ascontiguousarray(b, dtype=float))
+        if not np.all(np.isfinite(x)):
+            raise SingularFactorization("the factorised matrix is singular (non-finite solve)")
+        return x
+
+
+_MKL_RT: str | None = None
+
+
+def _pardiso_solver():
+    """A fresh PyPardisoSolver without pypardiso's recursive library search.
+
+    pypardiso looks for libmkl_rt with a recursive glob over ``sys.prefix`` on
+    every construction (~0.3 s); the path found the first time is reused.
+    """
+    import glob
+    import os
+    import sys
+
+    from pypardiso import PyPardisoSolver
+
+    global _MKL_RT
+    if _MKL_RT is None and "PYPARDISO_MKL_RT" not in os.environ:
+        found = sorted(glob.glob(f"{sys.prefix}/lib/libmkl_rt.so*"), key=len)
+        _MKL_RT = found[0] if found else ""
+    if _MKL_RT:
+        os.environ.setdefault("PYPARDISO_MKL_RT", _MKL_RT)
+    return PyPardisoSolver(mtype=-2)
+
+
+class SymmetricSolver:
+    """Reusable factorisation workspace for a sequence of symmetric matrices.
+
+    With the ``pardiso`` backend the symbolic analysis (fill-reducing ordering)
+    is done once per sparsity pattern and reused by every later
+    :meth:`factorize` of a matrix with the same pattern (PARDISO phase 22 only).
+
+    Parameters
+    ----------
+    backend : {"auto", "pardiso", "cholmod", "splu"}
+    """
+
+    def __init__(self, backend: str = "auto"):
+        self.backend = available_backends()[0] if backend == "auto" else backend
+        if self.backend not in ("pardiso", "cholmod", "splu"):
+            raise ValueError(f"unknown factorisation backend {backend!r}")
+        self._solver = None
+        self._pattern = None
+        self.n_analyses = 0
+        self.n_factorizations = 0
+
+    def factorize(self, A: sp.spmatrix, require_pd: bool = False) -> Factorization:
+        """Factorise ``A`` (symmetric, both triangles stored).
+
+        Raises
+        ------
+        NotPositiveDefinite
+            With ``require_pd`` when A is not positive definite (not checked by splu).
+        SingularFactorization
+            When the factorisation breaks down.
+        """
+        A = sp.csr_matrix(A)
+        n = A.shape[0]
+        self.n_factorizations += 1
+        if self.backend == "pardiso":
+            return self._factorize_pardiso(A, n, require_pd)
+        if self.backend == "cholmod":
+            from cholespy import CholeskySolverD, MatrixType
+
+            lower = sp.tril(A, format="csc")
+            try:
+                chol = CholeskySolverD(
+                    n,
+                    lower.indptr.astype(np.int32),
+                    lower.indices.astype(np.int32),
+                    lower.data.astype(float),
+                    MatrixType.CSC,
+                )
+            except ValueError as exc:
+                if require_pd:
+                    raise NotPositiveDefinite(str(exc)) from exc
+                return SymmetricSolver("splu").factorize(A)
+
+            def solve(b, chol=chol):
+                x = np.zeros_like(b)
+                chol.solve(b, x)
+                return x
+
+            return Factorization("cholmod", solve, n, 0)
+        try:
+            lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        except RuntimeError as exc:
+            raise SingularFactorization(f"SuperLU factorisation failed: {exc}") from exc
+        return Factorization("splu", lu.solve)
+
+    def _factorize_pardiso(self, A, n, require_pd):
+        from pypardiso.pardiso_wrapper import PyPardisoError
+
+        upper = sp.triu(A, format="csr")
+        upper.sort_indices()
+        if self._solver is None:
+            self._solver = _pardiso_solver()
+        solver = self._solver
+        solver._check_A(upper)
+        pattern = (upper.indptr, upper.indices)
+        same = (
+            self._pattern is not None
+            and len(self._pattern[1]) == len(upper.indices)
+            and np.array_equal(self._pattern[0], upper.indptr)
+            and np.array_equal(self._pattern[1], upper.indices)
+        )
+        rhs = np.zeros((n, 1))
+        try:
+            if not same:
+                solver.set_phase(11)
+                solver._call_pardiso(upper, rhs)
+                self._pattern = (pattern[0].copy(), pattern[1].copy())
+                self.n_analyses += 1
+            solver.set_phase(22)
+            solver._call_pardiso(upper, rhs)
+        except PyPardisoError as exc:
+            self._pattern = None
+            raise SingularFactorization(f"PARDISO factorisation failed: {exc}") from exc
+        n_pos, n_neg = int(solver.iparm[21]), int(solver.iparm[22])
+        if require_pd and (n_neg > 0 or n_pos < n):
+            raise NotPositiveDefinite(f"matrix has {n_neg} negative pivots")
+        token = self.n_factorizations
+
+        def solve(b, solver=solver, upper=upper, token=token):
+            if token != self.n_factorizations:
+                raise RuntimeError("this factorisation was replaced by a later one")
+            solver.set_phase(33)
+            return solver._call_pardiso(upper, np.asfortranarray(b.reshape(n, -1))).reshape(b.shape)
+
+        return Factorization("pardiso", solve, n_pos, n_neg)
+
+    def __del__(self):
+        solver = getattr(self, "_solver", None)
+        if solver is not None:
+            try:
+                solver.free_memory(everything=True)
+            except Exception:  # noqa: BLE001 - interpreter shutdown
+                pass
+
+
+def factorize(A: sp.spmatrix, backend: str = "auto", require_pd: bool = False) -> Factorization:
+    """Factorise a sparse symmetric matrix once (see :class:`SymmetricSolver`)."""
+    solver = SymmetricSolver(backend)
+    fac = solver.factorize(A, require_pd)
+    fac._owner = solver  # keep the workspace alive as long as the factorisation
+    return fac
+
+
+def lowest_eigenvalues(
+    A: sp.spmatrix, k: int = 4, shift: float = 1e-6, backend: str = "auto", tol: float = 1e-10
+):
+    """The ``k`` eigenvalues of a sparse symmetric matrix nearest ``-shift``.
+
+    For a matrix that is positive semi-definite up to a few small or negative
+    eigenvalues, these are its lowest ones. Shift-invert Lanczos
+    (``scipy.sparse.linalg.eigsh``) on one factorisation of ``A + shift I``.
+
+    Returns
+    -------
+    values : (k,) array, ascending
+    vectors : (n, k) array
+    """
+    n = A.shape[0]
+    k = min(k, n - 1)
+    fac = factorize(A + shift * sp.eye(n, format="csr"), backend)
+    op = spla.LinearOperator((n, n), matvec=fac.solve, dtype=float)
+    vals, vecs = spla.eigsh(A, k=k, sigma=-shift, which="LM", OPinv=op, tol=tol)
+    order = np.argsort(vals)
+    return vals[order], vecs[:, order]

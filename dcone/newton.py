@@ -1,0 +1,254 @@
+"""A sparse Newton minimiser with inertia-controlled shifts, a line search and
+saddle escape, shared by the lattice and the FEM models.
+
+The objective is a callable ``fun(x, order)`` returning ``(f, g)`` for
+``order=1`` and ``(f, g, H)`` for ``order=2`` (H sparse symmetric). Each step
+solves ``(H + mu I) p = -g`` with the smallest shift ``mu`` (from 0 upwards)
+that makes the matrix positive definite -- detected from the inertia of the
+factorisation -- then backtracks along ``p`` (Armijo), with every component of
+the step capped at ``max_step``. At ``||g||_inf <= gtol`` it computes the
+lowest Hessian eigenvalues; a negative one (below ``-eig_tol``) means a saddle,
+which it leaves along the eigenvector and then descends again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import OptimizeResult
+
+from dcone.linalg import (
+    NotPositiveDefinite,
+    SingularFactorization,
+    SymmetricSolver,
+    lowest_eigenvalues,
+)
+
+STATUS_MESSAGES = {
+    0: "converged: ||g||_inf <= gtol at a minimum",
+    1: "iteration limit reached",
+    2: "non-finite energy or gradient",
+    3: "line search cannot descend",
+    4: "singular factorisation",
+    5: "stopped by callback",
+    6: "converged to a saddle point that could not be escaped",
+}
+
+
+def newton_minimize(
+    fun: Callable,
+    x0: np.ndarray,
+    *,
+    gtol: float = 1e-8,
+    maxiter: int = 200,
+    max_step: float = np.inf,
+    backend: str = "auto",
+    eig_check: bool = True,
+    n_eig: int = 4,
+    eig_tol: float = 1e-10,
+    max_escapes: int = 5,
+    callback: Callable | None = None,
+) -> OptimizeResult:
+    """Minimise ``fun`` by a shifted Newton method.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x, order)`` -> ``(f, g)`` or ``(f, g, H)``; x, g of shape (n,),
+        H a sparse (n, n) symmetric matrix.
+    x0 : (n,) array
+        Start.
+    gtol : float
+        Stop when the max-norm of the gradient is at most this.
+    maxiter : int
+        Newton iterations (each one Hessian evaluation and >= 1 factorisation).
+    max_step : float
+        Cap on every component of a step (a trust region in the max-norm).
+    backend : str
+        Factorisation backend (see :func:`dcone.linalg.factorize`).
+    eig_check : bool
+        At convergence compute the ``n_eig`` lowest Hessian eigenvalues and
+        escape saddles.
+    eig_tol : float
+        An eigenvalue below ``-eig_tol`` counts as negative.
+    max_escapes : int
+        Saddle escapes tried before giving up (status 6).
+    callback : callable, optional
+        ``callback(info)`` after each iteration with a dict (``iteration``,
+        ``energy``, ``gradient_norm``, ``shift``, ``step``); returning True stops.
+
+    Returns
+    -------
+    OptimizeResult
+        ``x``, ``fun``, ``jac``, ``success``, ``status``, ``message``, ``nit``,
+        ``nfev``, ``njev``, ``nhev``, ``nfact``, ``gradient_norm``,
+        ``lowest_eigenvalues`` (or None), ``escapes``, ``backend``.
+    """
+    x = np.array(x0, dtype=float)
+    n = x.size
+    nfev = njev = nhev = nfact = 0
+    escapes = 0
+    mu_last = 0.0
+    eigvals = None
+    status = 1
+    detail = ""
+    fac_backend = None
+    it = 0
+    f = np.nan
+    g = np.full(n, np.nan)
+    eye = sp.eye(n, format="csr")
+    solver = SymmetricSolver(backend)
+
+    def finite(val, grad):
+        return np.isfinite(val) and np.all(np.isfinite(grad))
+
+    while it < maxiter:
+        f, g, H = fun(x, 2)
+        nfev += 1
+        njev += 1
+        nhev += 1
+        if not finite(f, g):
+            status, detail = 2, f" at iteration {it}"
+            break
+        gnorm = float(np.max(np.abs(g))) if n else 0.0
+        if gnorm <= gtol:
+            if not eig_check:
+                status = 0
+                break
+            try:
+                eigvals, eigvecs = lowest_eigenvalues(H, n_eig, backend=backend)
+            except (SingularFactorization, np.linalg.LinAlgError, RuntimeError) as exc:
+                status, detail = 4, f" in the eigenvalue check: {exc}"
+                break
+            nfact += 1
+            if eigvals[0] >= -eig_tol:
+                status = 0
+                break
+            if escapes >= max_escapes:
+                status = 6
+                detail = f" (lowest eigenvalue {eigvals[0]:.3e} after {escapes} escapes)"
+                break
+            # leave the saddle along the most negative mode
+            v = eigvecs[:, 0]
+            t = min(max_step, 1.0) / max(np.max(np.abs(v)), 1e-300)
+            moved = False
+            while t * np.max(np.abs(v)) > 1e-8:
+                for sgn in (1.0, -1.0):
+                    ft = fun(x + sgn * t * v, 1)[0]
+                    nfev += 1
+                    if np.isfinite(ft) and ft < f - 0.25 * abs(eigvals[0]) * t * t:
+                        x = x + sgn * t * v
+                        moved = True
+                        break
+                if moved:
+                    break
+                t *= 0.5
+            escapes += 1
+            it += 1
+            if not moved:
+                status = 6
+                detail = f" (lowest eigenvalue {eigvals[0]:.3e}; no descent along its mode)"
+                break
+            eigvals = None
+            continue
+        # shifted factorisation: smallest mu making H + mu I positive definite
+        diag_scale = max(float(np.max(np.abs(H.diagonal()))), 1e-300)
+        mu_min = 1e-12 * diag_scale
+        mu = 0.0 if mu_last < mu_min else mu_last / 4
+        fac = None
+        while mu < 1e12 * diag_scale:
+            try:
+                fac = solver.factorize(H + mu * eye, require_pd=True)
+                nfact += 1
+                break
+            except NotPositiveDefinite:
+                nfact += 1
+                mu = max(4 * mu, 1e-8 * diag_scale)
+            except SingularFactorization:
+                nfact += 1
+                mu = max(4 * mu, 1e-8 * diag_scale)
+        if fac is None:
+            status, detail = 4, f" at iteration {it}"
+            break
+        fac_backend = fac.backend
+        try:
+            p = -fac.solve(g)
+        except SingularFactorization as exc:
+            status, detail = 4, f" at iteration {it}: {exc}"
+            break
+        # line search on the capped step; raise the shift if it cannot descend
+        accepted = False
+        while True:
+            big = np.max(np.abs(p))
+            if big > max_step:
+                p *= max_step / big
+            slope = float(g @ p)
+            alpha = 1.0
+            for _ in range(40):
+                xt = x + alpha * p
+                ft, gt = fun(xt, 1)
+                nfev += 1
+                njev += 1
+                if finite(ft, gt):
+                    slack = 1e-13 * (abs(f) + 1.0)
+                    if ft <= f + 1e-4 * alpha * slope + slack:
+                        accepted = True
+                        break
+                    # near a minimum f is at round-off: accept a gradient decrease
+                    if alpha == 1.0 and np.max(np.abs(gt)) < 0.5 * gnorm and ft <= f + slack:
+                        accepted = True
+                        break
+                alpha *= 0.5
+            if accepted:
+                break
+            mu = max(10 * mu, 1e-6 * diag_scale)
+            if mu >= 1e12 * diag_scale:
+                break
+            try:
+                fac = solver.factorize(H + mu * eye, require_pd=False)
+                nfact += 1
+                p = -fac.solve(g)
+            except SingularFactorization as exc:
+                status, detail = 4, f" at iteration {it}: {exc}"
+                break
+        if not accepted:
+            if status != 4:
+                status, detail = 3, f" at iteration {it}"
+            break
+        x = xt
+        mu_last = mu if alpha == 1.0 else max(mu, mu_min)
+        it += 1
+        if callback is not None:
+            info = dict(iteration=it, energy=float(ft), gradient_norm=float(np.max(np.abs(gt))),
+                        shift=mu, step=float(alpha * np.max(np.abs(p))))
+            if callback(info):
+                status = 5
+                f, g = ft, gt
+                break
+    else:
+        status = 1
+    if status == 1:
+        f, g = fun(x, 1)
+        nfev += 1
+        njev += 1
+        detail = f" ({maxiter} iterations)"
+    gnorm = float(np.max(np.abs(g))) if n else 0.0
+    return OptimizeResult(
+        x=x,
+        fun=float(f),
+        jac=g,
+        success=status == 0,
+        status=status,
+        message=STATUS_MESSAGES[status] + detail,
+        nit=it,
+        nfev=nfev,
+        njev=njev,
+        nhev=nhev,
+        nfact=nfact,
+        gradient_norm=gnorm,
+        lowest_eigenvalues=None if eigvals is None else [float(v) for v in eigvals],
+        escapes=escapes,
+        backend=fac_backend,
+    )
