@@ -222,7 +222,7 @@ def newton_minimize(
         it += 1
         if callback is not None:
             info = dict(iteration=it, energy=float(ft), gradient_norm=float(np.max(np.abs(gt))),
-                        shift=mu, step=float(alpha * np.max(np.abs(p))))
+                        shift=mu, step=float(alpha * np.max(np.abs(p))), alpha=alpha, x=x)
             if callback(info):
                 status = 5
                 f, g = ft, gt

@@ -272,6 +272,9 @@ def solve_dcone(
     max_step: float = 0.3,
     seed: int = 0,
     fold_angle: float = 0.12,
+    amplitude: float = 2.2,
+    width: float = 0.7,
+    noise: float = 1e-3,
     x0: np.ndarray | None = None,
     max_outer: int = 6,
     eps_tol: float = 1e-4,
@@ -314,7 +317,7 @@ def solve_dcone(
         Iterations per minimisation.
     max_step : float
         Newton step cap per coordinate (a).
-    seed, fold_angle : int, float
+    seed, fold_angle, amplitude, width, noise
         The symmetry-breaking start (:func:`initial_state`).
     x0 : (N, 3) array, optional
         Start instead of :func:`initial_state`.
@@ -339,8 +342,10 @@ def solve_dcone(
     J = hinge_stiffness(h, k, a)
     eps_guess = epsilon if epsilon is not None else 0.1
     z_contact = -rim_distance
-    x = initial_state(lattice, R, eps_guess, z_contact, fold_angle, seed=seed) if x0 is None \
-        else np.array(x0, dtype=float)
+    if x0 is None:
+        x = initial_state(lattice, R, eps_guess, z_contact, fold_angle, amplitude, width, noise, seed)
+    else:
+        x = np.array(x0, dtype=float)
     calibrate = C_p is None
     cp = _estimate_C_p(J, eps_guess, R, a, rim_distance) if calibrate else float(C_p)
     history = []

@@ -1,0 +1,134 @@
+"""The ``dcone`` command line: a thin layer over :mod:`compare.run`."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from compare.config import PRESETS, ConfigError, load_scene, to_toml
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Spring-lattice and FvK-plate d-cones, cross-checked.")
+
+EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _fail(msg: str) -> None:
+    typer.echo(f"error: {msg}", err=True)
+    raise typer.Exit(EXIT_BAD_INPUT)
+
+
+class _Progress:
+    """tqdm bar over solver iterations, with energy and max-norm force."""
+
+    def __init__(self, enabled: bool):
+        self.bar = None
+        self.enabled = enabled
+
+    def __call__(self, info):
+        if not self.enabled:
+            return None
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(desc="solve", unit="it", file=sys.stderr, dynamic_ncols=True)
+        self.bar.update(1)
+        self.bar.set_postfix(pass_=info.get("outer", 0), E=f"{info['energy']:.8g}",
+                             F=f"{info['gradient_norm']:.2e}", refresh=False)
+        return None
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+@app.command()
+def run(
+    config: Optional[Path] = typer.Argument(None, help="scene TOML file"),
+    preset: Optional[str] = typer.Option(None, "--preset", help=f"one of {sorted(PRESETS)}"),
+    model: Optional[str] = typer.Option(None, "--model", help="lattice"),
+    set_: list[str] = typer.Option([], "--set", help="override, key=value (TOML literal)"),
+    out: Path = typer.Option(..., "--out", help="run directory to write"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing run directory"),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="progress bar"),
+):
+    """Solve one scene; write config.toml, result.json and surface.vtu to OUT.
+
+    Exit code 0 when converged, 1 when the solver did not converge (the result is
+    still written, with converged = false), 2 on bad input (nothing written).
+    """
+    from compare.output import RunDirectoryExists, provenance, write_run, write_surface
+    from compare.run import json_ready, run_scene
+
+    try:
+        scene = load_scene(config, preset, set_, model)
+    except ConfigError as exc:
+        _fail(str(exc))
+    if out.exists() and not overwrite:
+        _fail(f"output directory {str(out)!r} exists (use --overwrite)")
+    bar = _Progress(progress)
+    t0 = time.perf_counter()
+    try:
+        result, surface = run_scene(scene, bar)
+    finally:
+        bar.close()
+    result["wall_seconds"] = time.perf_counter() - t0
+    result["provenance"] = provenance()
+    result = json_ready(result)
+
+    def surface_writer(path, s=surface):
+        write_surface(path, s["points"], s["triangles"], {"reference": s["reference"],
+                      **s.get("point_data", {})})
+
+    try:
+        write_run(out, {
+            "config.toml": to_toml(scene.model_dump()),
+            "result.json": result,
+            "surface.vtu": surface_writer,
+        }, overwrite=overwrite)
+    except RunDirectoryExists as exc:
+        _fail(str(exc))
+    status = "converged" if result["converged"] else "NOT converged"
+    typer.echo(
+        f"{scene.model}: {status} in {result['iterations']} iterations, "
+        f"{result['wall_seconds']:.1f} s, |F|inf = {result['force_norm_inf']:.2e}, "
+        f"epsilon = {result['epsilon']:.4f}, lifted regions = {result['lifted_regions']}, "
+        f"aperture = {result['aperture_deg']:.1f} deg -> {out}"
+    )
+    raise typer.Exit(EXIT_OK if result["converged"] else EXIT_NOT_CONVERGED)
+
+
+@app.command()
+def presets():
+    """List the scene presets."""
+    for name, doc in PRESETS.items():
+        typer.echo(f"[{name}]")
+        typer.echo(to_toml(doc))
+
+
+@app.command()
+def show(
+    config: Optional[Path] = typer.Argument(None, help="scene TOML file"),
+    preset: Optional[str] = typer.Option(None, "--preset"),
+    model: Optional[str] = typer.Option(None, "--model"),
+    set_: list[str] = typer.Option([], "--set"),
+):
+    """Print the resolved scene as TOML (validates it; exit 2 if invalid)."""
+    try:
+        scene = load_scene(config, preset, set_, model)
+    except ConfigError as exc:
+        _fail(str(exc))
+    typer.echo(to_toml(scene.model_dump()))
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,254 @@
+"""The scene: one validated configuration for a d-cone run.
+
+A scene is a TOML document (or a preset) with the tables below. Unknown keys,
+wrong types and out-of-range values are rejected with a message that names the
+key and the value (:class:`ConfigError`). The keys ``sheet.shape``,
+``sheet.size``, ``sheet.thickness``, ``rim.radius``, ``push.deflection``,
+``push.force``, ``solver.method``, ``solver.gtol`` and ``seed`` are a contract.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Wang & Witten, Fig. 1: R_p = 60 a, R = 38 a, h = 0.102 a, epsilon = 0.095
+    "paper": {
+        "sheet": {"shape": "hexagon", "size": 60, "thickness": 0.102},
+        "rim": {"radius": 38.0},
+        "push": {"deflection": 0.095},
+    },
+    # the small scene of NOTES.md: one fold is stable at epsilon = 0.15
+    "small": {
+        "sheet": {"shape": "hexagon", "size": 20, "thickness": 0.1},
+        "rim": {"radius": 13.0},
+        "push": {"deflection": 0.15},
+    },
+}
+
+
+class ConfigError(ValueError):
+    """A scene that cannot be run; the message names the key and the value."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=False, validate_assignment=True)
+
+
+class Sheet(_Strict):
+    shape: Literal["hexagon"] = "hexagon"
+    size: int = Field(60, ge=2, le=400, description="hexagon side R_p (a)")
+    thickness: float = Field(0.102, gt=0, description="thickness h (a)")
+    spacing: float = Field(1.0, gt=0, description="lattice spacing a")
+
+
+class Material(_Strict):
+    spring: float = Field(1.0, gt=0, description="spring constant k")
+
+
+class Rim(_Strict):
+    radius: float = Field(38.0, gt=0, description="rim radius R (a)")
+    strength: float | Literal["auto"] = Field("auto", description="C_p, or auto")
+    distance: float = Field(1.0, gt=0, le=5, description="target vertex-rim distance (a)")
+
+
+class Push(_Strict):
+    deflection: float | None = Field(None, description="epsilon = d / R")
+    force: float | None = Field(None, description="push force F (k a)")
+    xi: float = Field(0.1, gt=0, description="width of the centring factor G (a)")
+
+
+class Solver(_Strict):
+    method: Literal["newton", "cg", "lbfgs"] = "newton"
+    gtol: float = Field(1e-8, gt=0, lt=1, description="max-norm of the net force (k a)")
+    maxiter: int = Field(500, ge=1)
+    max_step: float = Field(0.3, gt=0, description="Newton step cap per coordinate (a)")
+    backend: Literal["auto", "pardiso", "cholmod", "splu"] = "auto"
+
+
+class Start(_Strict):
+    fold_angle: float = Field(0.12, ge=-math.pi, le=math.pi, description="lifted-sector angle")
+    amplitude: float = Field(2.2, ge=0)
+    width: float = Field(0.7, gt=0)
+    noise: float = Field(1e-3, ge=0)
+
+
+class Scene(_Strict):
+    model: Literal["lattice"] = "lattice"
+    seed: int = Field(0, ge=0)
+    sheet: Sheet = Sheet()
+    material: Material = Material()
+    rim: Rim = Rim()
+    push: Push = Push()
+    solver: Solver = Solver()
+    start: Start = Start()
+
+    @model_validator(mode="after")
+    def _physics(self):
+        d, f = self.push.deflection, self.push.force
+        if (d is None) == (f is None):
+            raise ValueError("push: give exactly one of push.deflection or push.force")
+        if d is not None and not 0 < d <= 0.25:
+            raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25] (lattice validity)")
+        if f is not None and not f > 0:
+            raise ValueError(f"push.force = {f!r} must be positive")
+        a = self.sheet.spacing
+        if self.sheet.thickness >= a:
+            raise ValueError(
+                f"sheet.thickness = {self.sheet.thickness!r} must be below the lattice "
+                f"spacing {a!r} (the lattice is a thin plate only for h < a)"
+            )
+        inscribed = self.sheet.size * a * math.sqrt(3) / 2
+        if not self.rim.radius < inscribed - 2 * a:
+            raise ValueError(
+                f"rim.radius = {self.rim.radius!r} must lie inside the sheet: below "
+                f"{inscribed - 2 * a:.4g} (inscribed radius of sheet.size = {self.sheet.size} "
+                f"minus 2 a)"
+            )
+        if self.rim.radius < 3 * a:
+            raise ValueError(f"rim.radius = {self.rim.radius!r} must be at least 3 a")
+        return self
+
+
+def _format_error(exc: ValidationError) -> str:
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"] if not str(p).startswith("function-"))
+        # pydantic appends the union member's type to loc; keep the key
+        loc = loc.replace(".float", "").replace(".literal['auto']", "")
+        msg = err["msg"].removeprefix("Value error, ")
+        if err["type"] == "extra_forbidden":
+            lines.append(f"unknown key {loc!r}")
+        elif loc and err["type"] != "value_error":
+            lines.append(f"{loc} = {err.get('input')!r}: {msg}")
+        else:
+            lines.append(msg)
+    return "; ".join(dict.fromkeys(lines))
+
+
+def deep_merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, val in over.items():
+        if isinstance(val, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], val)
+        else:
+            out[key] = copy.deepcopy(val)
+    return out
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """``"rim.radius=30"`` -> (["rim", "radius"], 30.0); values are TOML literals,
+    a bare word is a string."""
+    if "=" not in item:
+        raise ConfigError(f"--set {item!r}: expected key=value")
+    key, raw = item.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    if not key:
+        raise ConfigError(f"--set {item!r}: empty key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.split("."), value
+
+
+def apply_override(doc: dict, path: list[str], value: Any) -> dict:
+    doc = copy.deepcopy(doc)
+    node = doc
+    for part in path[:-1]:
+        nxt = node.setdefault(part, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError(f"--set {'.'.join(path)}: {part!r} is not a table")
+        node = nxt
+    node[path[-1]] = value
+    return doc
+
+
+def load_scene(
+    path: str | Path | None = None,
+    preset: str | None = None,
+    overrides: list[str] | None = None,
+    model: str | None = None,
+) -> Scene:
+    """Resolve a scene: defaults, then the preset, the file, ``--model`` and ``--set``.
+
+    Raises
+    ------
+    ConfigError
+        For a missing file, bad TOML, an unknown preset, key, type or value.
+    """
+    base: dict = {}
+    if preset is not None:
+        if preset not in PRESETS:
+            raise ConfigError(f"unknown preset {preset!r}; known: {', '.join(sorted(PRESETS))}")
+        base = copy.deepcopy(PRESETS[preset])
+    user: dict = {}
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"config file {str(p)!r} not found")
+        try:
+            user = tomllib.loads(p.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"config file {str(p)!r} is not valid TOML: {exc}") from exc
+    if model is not None:
+        user["model"] = model
+    for item in overrides or []:
+        key, value = parse_override(item)
+        user = apply_override(user, key, value)
+    upush = user.get("push")
+    if isinstance(upush, dict) and "force" in upush and "deflection" not in upush:
+        # a force given by the user replaces the preset's deflection
+        base.get("push", {}).pop("deflection", None)
+    doc = deep_merge(base, user)
+    return validate_scene(doc)
+
+
+def validate_scene(doc: dict) -> Scene:
+    if not isinstance(doc, dict):
+        raise ConfigError("a scene must be a table")
+    if "push" not in doc:
+        doc = deep_merge(doc, {"push": {"deflection": PRESETS["paper"]["push"]["deflection"]}})
+    try:
+        return Scene.model_validate(doc)
+    except ValidationError as exc:
+        raise ConfigError(_format_error(exc)) from None
+
+
+def to_toml(data: dict, prefix: str = "") -> str:
+    """Serialise a nested dict of scalars to TOML (None values are omitted)."""
+    scalars, tables = [], []
+    for key, val in data.items():
+        if isinstance(val, dict):
+            tables.append((key, val))
+        elif val is not None:
+            scalars.append(f"{key} = {_toml_value(val)}")
+    out = []
+    if scalars:
+        if prefix:
+            out.append(f"[{prefix}]")
+        out.extend(scalars)
+        out.append("")
+    for key, val in tables:
+        out.append(to_toml(val, f"{prefix}.{key}" if prefix else key))
+    return "\n".join(out)
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} to TOML")

@@ -1,0 +1,103 @@
+"""Run directories: provenance, atomic writing, the surface file."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+PACKAGES = ("numpy", "scipy", "meshio", "gmsh", "scikit-fem", "pydantic", "pypardiso", "cholespy")
+
+
+def provenance() -> dict:
+    """Version, git commit, package versions, machine and time of a run."""
+    import dcone
+
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    commit = None
+    try:
+        here = Path(__file__).resolve().parent
+        commit = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"],
+            capture_output=True, text=True, timeout=5, check=True,
+        ).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return dict(
+        version=dcone.__version__,
+        git_commit=commit,
+        packages=versions,
+        python=platform.python_version(),
+        machine=platform.machine(),
+        cpu_count=os.cpu_count(),
+        time=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    )
+
+
+def write_surface(path: Path, points, triangles, point_data: dict) -> None:
+    """``surface.vtu``: deformed points (N, 3), triangle cells, point data."""
+    import meshio
+
+    mesh = meshio.Mesh(
+        np.asarray(points, dtype=float),
+        [("triangle", np.asarray(triangles, dtype=np.int64))],
+        point_data={k: np.asarray(v, dtype=float) for k, v in point_data.items()},
+    )
+    meshio.write(str(path), mesh, file_format="vtu")
+
+
+class RunDirectoryExists(FileExistsError):
+    pass
+
+
+def write_run(out: Path, files: dict, overwrite: bool = False) -> Path:
+    """Write a run directory atomically.
+
+    ``files`` maps names to ``str`` (text), ``dict`` (JSON) or a callable
+    ``f(path)`` that writes the file. Everything goes to a temporary sibling
+    directory which is renamed to ``out`` only when complete, so ``out`` is
+    either absent, the previous run, or the whole new run.
+
+    Raises
+    ------
+    RunDirectoryExists
+        If ``out`` exists and ``overwrite`` is false.
+    """
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise RunDirectoryExists(f"output directory {str(out)!r} exists (use --overwrite)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        for name, content in files.items():
+            target = tmp / name
+            if callable(content):
+                content(target)
+            elif isinstance(content, dict):
+                target.write_text(json.dumps(content, indent=2, allow_nan=False) + "\n")
+            else:
+                target.write_text(content)
+        if out.exists():
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            out.rename(old)
+            tmp.rename(out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
