@@ -1,0 +1,85 @@
+"""Analytic gradients and Hessians of every energy term against finite differences,
+and invariances."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import lattice
+from dcone.assembly import BlockAssembler
+from lattice.energy import bending_energy, push_potential, rim_potential, stretching_energy
+
+LAT = lattice.hexagon(3)
+
+
+def _random_state(seed, scale=0.25):
+    rng = np.random.default_rng(seed)
+    x = LAT.points.copy()
+    x[:, 2] = 0.3 * np.sin(x[:, 0]) * np.cos(0.7 * x[:, 1])  # a curved sheet
+    return x + scale * rng.standard_normal(x.shape)
+
+
+TERMS = {
+    "stretch": lambda x, h: stretching_energy(x, LAT.edges, 1.3, 1.0, h),
+    "bend": lambda x, h: bending_energy(x, LAT.hinges, 0.7, h),
+    "rim": lambda x, h: rim_potential(x + np.array([2.0, 0.5, 0.4]), 3.0, 0.3, h),
+    "push": lambda x, h: push_potential(0.05 * x, LAT.centre, 0.5, 0.1, 1.0, h),
+}
+
+
+def _fd_check(fn, x, eps=1e-6):
+    t = fn(x, True)
+    n = x.size
+    H = BlockAssembler([t.vertices], len(x)).assemble([t.blocks]).toarray()
+    g_fd = np.zeros(n)
+    H_fd = np.zeros((n, n))
+    for a in range(n):
+        xp = x.copy().reshape(-1)
+        xm = xp.copy()
+        xp[a] += eps
+        xm[a] -= eps
+        tp, tm = fn(xp.reshape(-1, 3), False), fn(xm.reshape(-1, 3), False)
+        g_fd[a] = (tp.energy - tm.energy) / (2 * eps)
+        H_fd[:, a] = (tp.gradient - tm.gradient).reshape(-1) / (2 * eps)
+    return t.gradient.reshape(-1), g_fd, H, H_fd
+
+
+@pytest.mark.parametrize("name", list(TERMS))
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gradient_and_hessian_match_finite_differences(name, seed):
+    fn = TERMS[name]
+    if name == "push":
+        # the push acts on the centre vertex only: differentiate the scaled map
+        def fn(x, h, _f=TERMS[name]):
+            t = _f(x, h)
+            g = 0.05 * t.gradient
+            blocks = None if t.blocks is None else 0.05**2 * t.blocks
+            return type(t)(t.energy, g, blocks, t.vertices)
+
+    g, g_fd, H, H_fd = _fd_check(fn, _random_state(seed))
+    scale = np.abs(g).max()
+    assert np.abs(g - g_fd).max() <= 1e-6 * scale
+    assert np.abs(H - H_fd).max() <= 1e-5 * np.abs(H).max()
+    assert np.allclose(H, H.T, rtol=0, atol=1e-9 * np.abs(H).max())
+
+
+def test_elastic_energy_invariant_under_rigid_motions():
+    x = _random_state(3)
+    rot = Rotation.from_rotvec([0.3, -1.1, 0.7]).as_matrix()
+    y = x @ rot.T + np.array([1.5, -2.0, 0.3])
+    for name in ("stretch", "bend"):
+        assert TERMS[name](y, False).energy == pytest.approx(TERMS[name](x, False).energy, rel=1e-12)
+
+
+def test_rim_potential_invariant_under_rotation_about_axis():
+    x = _random_state(4) * np.array([4.0, 4.0, 1.0])
+    rz = Rotation.from_rotvec([0, 0, 0.9]).as_matrix()
+    e0 = rim_potential(x, 5.0, 1e-3).energy
+    assert rim_potential(x @ rz.T, 5.0, 1e-3).energy == pytest.approx(e0, rel=1e-12)
+
+
+def test_flat_sheet_has_no_energy_and_no_force():
+    x = LAT.points.copy()
+    for term in (stretching_energy(x, LAT.edges), bending_energy(x, LAT.hinges, 1.0)):
+        assert term.energy == pytest.approx(0.0, abs=1e-24)
+        assert np.abs(term.gradient).max() < 1e-14
