@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -48,9 +47,9 @@ class _Progress:
 
 @app.command()
 def run(
-    config: Optional[Path] = typer.Argument(None, help="scene TOML file"),
-    preset: Optional[str] = typer.Option(None, "--preset", help=f"one of {sorted(PRESETS)}"),
-    model: Optional[str] = typer.Option(None, "--model", help="lattice"),
+    config: Path | None = typer.Argument(None, help="scene TOML file"),
+    preset: str | None = typer.Option(None, "--preset", help=f"one of {sorted(PRESETS)}"),
+    model: str | None = typer.Option(None, "--model", help="lattice"),
     set_: list[str] = typer.Option([], "--set", help="override, key=value (TOML literal)"),
     out: Path = typer.Option(..., "--out", help="run directory to write"),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing run directory"),
@@ -112,9 +111,9 @@ def presets():
 
 @app.command()
 def show(
-    config: Optional[Path] = typer.Argument(None, help="scene TOML file"),
-    preset: Optional[str] = typer.Option(None, "--preset"),
-    model: Optional[str] = typer.Option(None, "--model"),
+    config: Path | None = typer.Argument(None, help="scene TOML file"),
+    preset: str | None = typer.Option(None, "--preset"),
+    model: str | None = typer.Option(None, "--model"),
     set_: list[str] = typer.Option([], "--set"),
 ):
     """Print the resolved scene as TOML (validates it; exit 2 if invalid)."""

@@ -237,7 +237,8 @@ def _run_method(energy: DconeEnergy, base, u0, method, gtol, maxiter, max_step, 
                        options=dict(gtol=gtol, maxiter=maxiter, norm=np.inf))
     elif method == "lbfgs":
         res = minimize(fg, u0, jac=True, method="L-BFGS-B", callback=cb,
-                       options=dict(gtol=gtol, maxiter=maxiter, maxcor=20, ftol=0.0, maxfun=10 * maxiter))
+                       options=dict(gtol=gtol, maxiter=maxiter, maxcor=20, ftol=0.0,
+                                    maxfun=10 * maxiter))
     else:
         raise ValueError(f"solver.method must be one of {METHODS}, got {method!r}")
     f, g = fun(res.x, 1)
@@ -276,7 +277,7 @@ def solve_dcone(
     width: float = 0.7,
     noise: float = 1e-3,
     x0: np.ndarray | None = None,
-    max_outer: int = 6,
+    max_outer: int = 8,
     eps_tol: float = 1e-4,
     distance_tol: float = 0.02,
     backend: str = "auto",
@@ -343,12 +344,14 @@ def solve_dcone(
     eps_guess = epsilon if epsilon is not None else 0.1
     z_contact = -rim_distance
     if x0 is None:
-        x = initial_state(lattice, R, eps_guess, z_contact, fold_angle, amplitude, width, noise, seed)
+        x = initial_state(lattice, R, eps_guess, z_contact, fold_angle, amplitude, width, noise,
+                          seed)
     else:
         x = np.array(x0, dtype=float)
     calibrate = C_p is None
     cp = _estimate_C_p(J, eps_guess, R, a, rim_distance) if calibrate else float(C_p)
     history = []
+    prev = None  # (centre height, measured epsilon) of the previous pass
     total = dict(nit=0, nfev=0, nhev=0)
     res = None
     for outer in range(max_outer):
@@ -371,6 +374,8 @@ def solve_dcone(
         contact = rim_contact(x, R, cp)
         eps_meas = (x[lattice.centre, 2] - contact["z_contact"]) / R
         history.append(dict(outer=outer, C_p=cp, iterations=int(res.nit),
+                            escapes=int(getattr(res, "escapes", 0) or 0),
+                            lowest_eigenvalues=getattr(res, "lowest_eigenvalues", None),
                             min_rim_distance=contact["min_distance"], epsilon=float(eps_meas),
                             success=bool(res.success), message=str(res.message)))
         if not res.success:
@@ -379,10 +384,17 @@ def solve_dcone(
         if calibrate and abs(contact["min_distance"] - rim_distance) > distance_tol * rim_distance:
             cp *= (rim_distance / contact["min_distance"]) ** 9
             done = False
-        if epsilon is not None:
-            z_contact = contact["z_contact"]
-            if abs(eps_meas - epsilon) > eps_tol * epsilon:
-                done = False
+        if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * epsilon:
+            # secant on the centre height: the contact height follows it partly
+            z1 = x[lattice.centre, 2]
+            if prev is not None and abs(z1 - prev[0]) > 1e-12 and eps_meas != prev[1]:
+                gain = (eps_meas - prev[1]) * R / (z1 - prev[0])
+                gain = min(max(gain, 0.2), 1.5)
+            else:
+                gain = 1.0
+            prev = (z1, eps_meas)
+            z_contact = z1 + (epsilon - eps_meas) * R / gain - epsilon * R
+            done = False
         if done:
             break
     else:

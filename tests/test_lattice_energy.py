@@ -68,7 +68,8 @@ def test_elastic_energy_invariant_under_rigid_motions():
     rot = Rotation.from_rotvec([0.3, -1.1, 0.7]).as_matrix()
     y = x @ rot.T + np.array([1.5, -2.0, 0.3])
     for name in ("stretch", "bend"):
-        assert TERMS[name](y, False).energy == pytest.approx(TERMS[name](x, False).energy, rel=1e-12)
+        e0 = TERMS[name](x, False).energy
+        assert TERMS[name](y, False).energy == pytest.approx(e0, rel=1e-12)
 
 
 def test_rim_potential_invariant_under_rotation_about_axis():

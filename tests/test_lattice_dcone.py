@@ -1,0 +1,107 @@
+"""The small d-cone of NOTES.md (R_p = 20, R = 13, h = 0.1, epsilon = 0.15)."""
+
+import numpy as np
+import pytest
+
+import lattice
+from compare.shape import lifted_regions, mirror_asymmetry
+from dcone.newton import newton_minimize
+from lattice.dcone import solve_dcone
+
+SCENE = dict(R=13.0, h=0.1, epsilon=0.15)
+
+
+@pytest.fixture(scope="module")
+def small():
+    lat = lattice.hexagon(20)
+    return lat, solve_dcone(lat, **SCENE)
+
+
+def test_small_dcone_converges_to_a_minimum_with_one_fold(small):
+    lat, res = small
+    assert res.success, res.message
+    assert res.force_norm_inf <= 1e-8
+    lr = lifted_regions(lat.points, res.positions, SCENE["R"])
+    assert lr["count"] == 1
+    eig = res.hessian_lowest_eigenvalues
+    # one zero mode (rigid rotation about the axis), the rest positive
+    assert abs(eig[0]) < 1e-9
+    assert all(v > 1e-9 for v in eig[1:])
+    # deflection measured from the contact height equals the prescribed one
+    assert res.epsilon == pytest.approx(0.15, rel=1e-4)
+    # calibrated rim strength: shortest vertex-rim distance ~ one lattice spacing
+    assert res.min_rim_distance == pytest.approx(1.0, abs=0.02)
+    # the centre is pushed along +z; the rim carries the push
+    assert res.push_force > 0
+    assert res.energy["total"] == pytest.approx(
+        res.energy["stretch"] + res.energy["bend"] + res.energy["rim"], rel=1e-12
+    )
+
+
+def test_small_dcone_is_mirror_symmetric_about_its_buckled_axis(small):
+    lat, res = small
+    lr = lifted_regions(lat.points, res.positions, SCENE["R"])
+    # measured 0.008 (the lattice is not symmetric about an axis 7.5 deg off a corner)
+    assert mirror_asymmetry(lat.points, res.positions, SCENE["R"], lr["axis_deg"], 12.0) < 0.03
+
+
+def test_force_mode_at_the_reaction_force_reproduces_the_state(small):
+    lat, res = small
+    rf = solve_dcone(lat, R=SCENE["R"], h=SCENE["h"], force=res.push_force, C_p=res.C_p,
+                     x0=res.positions)
+    assert rf.success, rf.message
+    assert rf.epsilon == pytest.approx(res.epsilon, rel=1e-5)
+    # the centre may move off the axis in force mode (G only confines it): 2.5e-5 measured
+    assert np.abs(rf.positions - res.positions).max() < 1e-3
+
+
+def test_symmetric_start_at_a_hexagon_corner_ends_at_a_minimum(small):
+    lat, res = small
+    sym = solve_dcone(lat, **SCENE, fold_angle=0.0, noise=0.0, x0=None)
+    assert sym.success, sym.message
+    assert min(sym.hessian_lowest_eigenvalues) > -1e-10
+    lr = lifted_regions(lat.points, sym.positions, SCENE["R"])
+    assert lr["count"] == 1
+    # not the corner-symmetric saddle: the fold turned off the corner
+    assert abs(lr["axis_deg"]) > 1.0
+    # the same minimum up to the mirror: same energy
+    assert sym.energy["total"] == pytest.approx(res.energy["total"], rel=1e-6)
+
+
+def test_newton_escapes_a_saddle():
+    # f = x^2 - y^2 + y^4 / 2 has a saddle at 0 and minima at y = +-1
+    def fun(v, order=1):
+        x, y = v
+        f = x * x - y * y + 0.5 * y**4
+        g = np.array([2 * x, -2 * y + 2 * y**3])
+        if order < 2:
+            return f, g
+        import scipy.sparse as sp
+
+        return f, g, sp.csr_matrix(np.diag([2.0, -2 + 6 * y * y]))
+
+    res = newton_minimize(fun, np.array([0.3, 0.0]), gtol=1e-12, backend="splu", n_eig=1)
+    assert res.success
+    assert res.escapes == 1
+    assert abs(abs(res.x[1]) - 1.0) < 1e-10
+    assert res.lowest_eigenvalues[0] > 0
+
+
+def test_non_finite_energy_is_reported_with_its_iteration():
+    import scipy.sparse as sp
+
+    calls = []
+
+    def fun(v, order=1):
+        # the third Hessian evaluation sees an overflow
+        if order == 2:
+            calls.append(1)
+        f = float(v @ v) + (np.inf if len(calls) == 3 else 0.0)
+        g = 2 * v
+        return (f, g) if order < 2 else (f, g, sp.identity(2, format="csr") * 2.0 + sp.csr_matrix(
+            np.outer(v, v)))
+
+    res = newton_minimize(fun, np.array([1.0, 1.0]), backend="splu", eig_check=False)
+    assert not res.success
+    assert res.status == 2
+    assert res.message == "non-finite energy or gradient at iteration 2"
