@@ -49,6 +49,8 @@ def newton_minimize(
     n_eig: int = 4,
     eig_tol: float = 1e-10,
     max_escapes: int = 5,
+    max_chord: int = 8,
+    chord_ratio: float = 0.7,
     callback: Callable | None = None,
 ) -> OptimizeResult:
     """Minimise ``fun`` by a shifted Newton method.
@@ -75,6 +77,10 @@ def newton_minimize(
         An eigenvalue below ``-eig_tol`` counts as negative.
     max_escapes : int
         Saddle escapes tried before giving up (status 6).
+    max_chord : int
+        After each Newton step, up to this many chord steps that reuse the
+        factorisation; one is taken only if it satisfies the Armijo condition and
+        reduces ``||g||_inf`` by at least ``chord_ratio`` (0 disables them).
     callback : callable, optional
         ``callback(info)`` after each iteration with a dict (``iteration``,
         ``energy``, ``gradient_norm``, ``shift``, ``step``); returning True stops.
@@ -83,12 +89,13 @@ def newton_minimize(
     -------
     OptimizeResult
         ``x``, ``fun``, ``jac``, ``success``, ``status``, ``message``, ``nit``,
-        ``nfev``, ``njev``, ``nhev``, ``nfact``, ``gradient_norm``,
+        ``nfev``, ``njev``, ``nhev``, ``nfact``, ``nchord`` (chord steps),
+        ``gradient_norm``,
         ``lowest_eigenvalues`` (or None), ``escapes``, ``backend``.
     """
     x = np.array(x0, dtype=float)
     n = x.size
-    nfev = njev = nhev = nfact = 0
+    nfev = njev = nhev = nfact = nchord = 0
     escapes = 0
     mu_last = 0.0
     eigvals = None
@@ -227,6 +234,34 @@ def newton_minimize(
                 status = 5
                 f, g = ft, gt
                 break
+        # chord steps: reuse the factorisation while each step still descends
+        # and at least halves ||g||_inf (cheap: one gradient and one solve)
+        chord_f, chord_g = ft, gt
+        for _ in range(max_chord):
+            gn_c = float(np.max(np.abs(chord_g)))
+            if gn_c <= gtol:
+                break
+            try:
+                pc = -fac.solve(chord_g)
+            except (SingularFactorization, RuntimeError):
+                break
+            big = np.max(np.abs(pc))
+            if big > max_step:
+                pc *= max_step / big
+            slope = float(chord_g @ pc)
+            if slope >= 0:
+                break
+            fc, gc = fun(x + pc, 1)
+            nfev += 1
+            njev += 1
+            if not finite(fc, gc):
+                break
+            slack = 1e-13 * (abs(chord_f) + 1.0)
+            if fc > chord_f + 1e-4 * slope + slack or np.max(np.abs(gc)) > chord_ratio * gn_c:
+                break
+            x = x + pc
+            chord_f, chord_g = fc, gc
+            nchord += 1
     else:
         status = 1
     if status == 1:
@@ -247,6 +282,7 @@ def newton_minimize(
         njev=njev,
         nhev=nhev,
         nfact=nfact,
+        nchord=nchord,
         gradient_norm=gnorm,
         lowest_eigenvalues=None if eigvals is None else [float(v) for v in eigvals],
         escapes=escapes,
