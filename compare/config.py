@@ -73,7 +73,9 @@ class Solver(_Strict):
 
 
 class Start(_Strict):
+    shape: Literal["developable", "lifted_cone"] = "developable"
     fold_angle: float = Field(0.12, ge=-math.pi, le=math.pi, description="lifted-sector angle")
+    half_width: float = Field(1.0, gt=0, lt=math.pi, description="lifted-sector half-width")
     amplitude: float = Field(2.2, ge=0)
     width: float = Field(0.7, gt=0)
     noise: float = Field(1e-3, ge=0)

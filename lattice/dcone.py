@@ -182,6 +182,69 @@ def initial_state(
     return x
 
 
+def developable_start(
+    lattice: Lattice,
+    R: float,
+    epsilon: float,
+    z_contact: float = -1.0,
+    fold_angle: float = 0.12,
+    half_width: float = 1.0,
+    noise: float = 1e-3,
+    seed: int = 0,
+) -> np.ndarray:
+    r"""An isometric (developable) cone with one lifted sector: a stretch-free start.
+
+    Every material ray (r, theta) is mapped onto a generator from the apex,
+    ``x = apex + r n(psi)``, ``n = (cos phi cos psi, cos phi sin psi, -sin phi)``,
+    with ``tan phi0 = epsilon`` on the contacting part and
+    ``phi = phi0 + D cos^2(pi psi / 2 beta)`` for ``|psi - theta_0| < beta`` (the
+    lifted sector, steeper and so away from the container). D is chosen so that
+    the curve n(psi) on the unit sphere has length 2 pi, and the material angle
+    is its arc length: the map is then an isometry away from the apex, so the
+    start carries no stretching. Seeded noise of size ``noise`` is added to z.
+
+    Returns
+    -------
+    (N, 3) array
+    """
+    phi0 = np.arctan(epsilon)
+    beta = float(half_width)
+    psi = np.linspace(-np.pi, np.pi, 8193)
+
+    def profile(D):
+        inside = np.abs(psi) < beta
+        c = np.where(inside, np.cos(np.pi * psi / (2 * beta)) ** 2, 0.0)
+        dc = np.where(inside, -np.pi / (2 * beta) * np.sin(np.pi * psi / beta), 0.0)
+        phi = phi0 + D * c
+        speed = np.sqrt(np.cos(phi) ** 2 + (D * dc) ** 2)
+        arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(psi))])
+        return phi, arc
+
+    lo, hi = 0.0, np.pi / 2 - phi0
+    for _ in range(60):  # bisection on the total arc length
+        mid = 0.5 * (lo + hi)
+        if profile(mid)[1][-1] < 2 * np.pi:
+            lo = mid
+        else:
+            hi = mid
+    phi, arc = profile(0.5 * (lo + hi))
+    p = lattice.points
+    r = np.hypot(p[:, 0], p[:, 1])
+    theta = np.angle(np.exp(1j * (np.arctan2(p[:, 1], p[:, 0]) - fold_angle)))
+    psi_of = np.interp(theta + np.pi, arc * (2 * np.pi / arc[-1]), psi)
+    phi_of = np.interp(psi_of, psi, phi)
+    az = psi_of + fold_angle
+    x = np.empty_like(p)
+    x[:, 0] = r * np.cos(phi_of) * np.cos(az)
+    x[:, 1] = r * np.cos(phi_of) * np.sin(az)
+    x[:, 2] = z_contact + epsilon * R - r * np.sin(phi_of)
+    rng = np.random.default_rng(seed)
+    eta = noise * rng.standard_normal(len(p))
+    eta[lattice.centre] = 0.0
+    x[:, 2] += eta
+    return x
+
+
 def rim_contact(x: np.ndarray, R: float, C_p: float) -> dict:
     """Contact measures of the sheet on the rim.
 
@@ -214,12 +277,13 @@ def _estimate_C_p(J: float, epsilon: float, R: float, a: float, target: float) -
     return 2.0 * kappa * max(epsilon, 1e-3) / R * target**9 * a
 
 
-def _run_method(energy: DconeEnergy, base, u0, method, gtol, maxiter, max_step, callback, backend):
+def _run_method(energy: DconeEnergy, base, u0, method, gtol, maxiter, max_step, callback, backend,
+                eig_check=True):
     fun = energy.objective(base)
     if method == "newton":
         return newton_minimize(
             fun, u0, gtol=gtol, maxiter=maxiter, max_step=max_step, callback=callback,
-            backend=backend,
+            backend=backend, eig_check=eig_check,
         )
     it = [0]
 
@@ -272,12 +336,15 @@ def solve_dcone(
     maxiter: int = 500,
     max_step: float = 0.3,
     seed: int = 0,
+    start: str = "developable",
     fold_angle: float = 0.12,
+    half_width: float = 1.0,
     amplitude: float = 2.2,
     width: float = 0.7,
     noise: float = 1e-3,
     x0: np.ndarray | None = None,
     max_outer: int = 8,
+    pass_gtol: float = 1e-6,
     eps_tol: float = 1e-4,
     distance_tol: float = 0.02,
     backend: str = "auto",
@@ -318,10 +385,17 @@ def solve_dcone(
         Iterations per minimisation.
     max_step : float
         Newton step cap per coordinate (a).
-    seed, fold_angle, amplitude, width, noise
-        The symmetry-breaking start (:func:`initial_state`).
+    start : {"developable", "lifted_cone"}
+        The symmetry-breaking start: :func:`developable_start` (default; with
+        ``fold_angle``, ``half_width``) or :func:`initial_state` (with
+        ``fold_angle``, ``amplitude``, ``width``).
+    seed, noise
+        Seed and size of the start's noise on z.
     x0 : (N, 3) array, optional
         Start instead of :func:`initial_state`.
+    pass_gtol : float
+        Force tolerance of the passes before C_p and the centre height settle
+        (they skip the eigenvalue check); the final pass uses ``gtol``.
     callback : callable, optional
         Progress ``callback(info)``; ``info`` also has ``outer``.
 
@@ -343,15 +417,20 @@ def solve_dcone(
     J = hinge_stiffness(h, k, a)
     eps_guess = epsilon if epsilon is not None else 0.1
     z_contact = -rim_distance
-    if x0 is None:
+    if x0 is None and start == "developable":
+        x = developable_start(lattice, R, eps_guess, z_contact, fold_angle, half_width, noise, seed)
+    elif x0 is None and start == "lifted_cone":
         x = initial_state(lattice, R, eps_guess, z_contact, fold_angle, amplitude, width, noise,
                           seed)
+    elif x0 is None:
+        raise ValueError(f"start.shape must be 'developable' or 'lifted_cone', got {start!r}")
     else:
         x = np.array(x0, dtype=float)
     calibrate = C_p is None
     cp = _estimate_C_p(J, eps_guess, R, a, rim_distance) if calibrate else float(C_p)
     history = []
     prev = None  # (centre height, measured epsilon) of the previous pass
+    settled = False
     total = dict(nit=0, nfev=0, nhev=0)
     res = None
     for outer in range(max_outer):
@@ -367,7 +446,11 @@ def solve_dcone(
             if callback is not None:
                 return callback(dict(info, outer=outer))
 
-        res = _run_method(energy, x, u0, method, gtol, maxiter, max_step, cb, backend)
+        # passes that still move C_p or the centre stop early and skip the
+        # eigenvalue check; the last pass, at settled parameters, is exact
+        final = settled or outer == max_outer - 1
+        tol = gtol if final else max(gtol, pass_gtol)
+        res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, final)
         x = energy.positions(res.x, x)
         for key in total:
             total[key] += int(getattr(res, key, 0) or 0)
@@ -381,9 +464,10 @@ def solve_dcone(
         if not res.success:
             break
         done = True
+        settled = True
         if calibrate and abs(contact["min_distance"] - rim_distance) > distance_tol * rim_distance:
             cp *= (rim_distance / contact["min_distance"]) ** 9
-            done = False
+            done = settled = False
         if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * epsilon:
             # secant on the centre height: the contact height follows it partly
             z1 = x[lattice.centre, 2]
@@ -394,8 +478,8 @@ def solve_dcone(
                 gain = 1.0
             prev = (z1, eps_meas)
             z_contact = z1 + (epsilon - eps_meas) * R / gain - epsilon * R
-            done = False
-        if done:
+            done = settled = False
+        if done and final:
             break
     else:
         if res.success:

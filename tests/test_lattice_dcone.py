@@ -51,8 +51,18 @@ def test_force_mode_at_the_reaction_force_reproduces_the_state(small):
                      x0=res.positions)
     assert rf.success, rf.message
     assert rf.epsilon == pytest.approx(res.epsilon, rel=1e-5)
-    # the centre may move off the axis in force mode (G only confines it): 2.5e-5 measured
-    assert np.abs(rf.positions - res.positions).max() < 1e-3
+    # equal up to the zero mode (rotation about the axis) and a tiny drift of the
+    # centre (force mode: G only confines it): align in the plane first
+    a, b = rf.positions.copy(), res.positions
+    ca, cb = a[:, :2].mean(0), b[:, :2].mean(0)
+    m = (a[:, :2] - ca).T @ (b[:, :2] - cb)
+    u, _, vt = np.linalg.svd(m)
+    a[:, :2] = (a[:, :2] - ca) @ (u @ vt) + cb
+    # the flap's soft mode (lowest non-zero eigenvalue ~7e-8 k) turns force
+    # differences of ~1e-10 into displacements of ~1e-3 a: 1.5e-3 measured
+    assert np.abs(a - b).max() < 5e-3
+    assert rf.energy["stretch"] + rf.energy["bend"] == pytest.approx(
+        res.energy["stretch"] + res.energy["bend"], rel=1e-5)
 
 
 def test_symmetric_start_at_a_hexagon_corner_ends_at_a_minimum(small):
