@@ -102,6 +102,37 @@ def run(
 
 
 @app.command()
+def paper(
+    out: Path = typer.Option(..., "--out", help="directory for runs, figures and reports"),
+    quick: bool = typer.Option(False, "--quick", help="small sheet, four thicknesses"),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="progress bar"),
+):
+    """Reproduce Wang & Witten Sec. III: Figs. 1-5, the band-integral table, a report.
+
+    Writes OUT/runs/h*/ (one run directory per thickness, reused when unchanged),
+    fig*.png, paper.json, report.md and report.html.
+    """
+    from compare.paper import reproduce_paper
+
+    bar = _Progress(progress)
+    try:
+        s = reproduce_paper(out, quick=quick, progress=bar,
+                            log=lambda m: typer.echo(m, err=True))
+    finally:
+        bar.close()
+    c = s["main"]["curvature"]
+    typer.echo(
+        f"h = {s['main']['h']}: sector band int K = {c['sector_band']['int_K']:.3g} "
+        f"(paper -5.5e-05), int |K| = {c['sector_band']['int_abs_K']:.3g} (paper 2.8e-03); "
+        f"slope OP = {s['main']['profile_slope_OP']:.4f} (paper -0.092) -> {out}/report.html"
+    )
+    bad = [r["h"] for r in s["series"] if not r["converged"]]
+    if bad:
+        typer.echo(f"not converged: h = {bad}", err=True)
+        raise typer.Exit(EXIT_NOT_CONVERGED)
+
+
+@app.command()
 def presets():
     """List the scene presets."""
     for name, doc in PRESETS.items():

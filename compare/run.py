@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from compare.config import Scene
-from compare.shape import cone_slope, lifted_regions
+from compare.measures import dcone_measures
+from compare.shape import cone_slope
 
 
 def run_lattice(scene: Scene, callback=None):
@@ -50,8 +51,8 @@ def run_lattice(scene: Scene, callback=None):
     )
     x = sol.positions
     R = scene.rim.radius
-    lr = lifted_regions(lat.points, x, R)
-    slope = cone_slope(lat.points, x, R, lr["axis_deg"])
+    meas = dcone_measures(lat.points, x, lat.triangles, R, sol.epsilon)
+    slope = cone_slope(lat.points, x, R, meas["buckled_axis_deg"])
     moduli = continuum_moduli(sol.k, sol.J, sol.a)
     result = dict(
         model="lattice",
@@ -71,10 +72,12 @@ def run_lattice(scene: Scene, callback=None):
         z_contact=float(sol.z_contact),
         z_centre=float(sol.z_centre),
         cone_slope=slope,
-        lifted_regions=int(lr["count"]),
-        aperture_deg=float(lr["aperture_deg"]),
-        buckled_axis_deg=lr["axis_deg"],
-        takeoff_deg=lr["takeoff_deg"],
+        profile_slope_OP=meas["profile_slope_OP"],
+        lifted_regions=meas["lifted_regions"],
+        aperture_deg=meas["aperture_deg"],
+        buckled_axis_deg=meas["buckled_axis_deg"],
+        takeoff_deg=meas["takeoff_deg"],
+        curvature=meas["curvature"],
         hessian_lowest_eigenvalues=sol.hessian_lowest_eigenvalues,
         parameters=dict(
             k=sol.k, J=sol.J, h=sol.h, C_p=sol.C_p, xi=sol.xi, R=R, R_p=lat.side, a=sol.a,
@@ -87,7 +90,9 @@ def run_lattice(scene: Scene, callback=None):
         counts=dict(vertices=lat.n_vertices, triangles=len(lat.triangles),
                     edges=len(lat.edges), boundary=int(lat.boundary.sum())),
     )
-    surface = dict(points=x, triangles=lat.triangles, reference=lat.points)
+    surface = dict(points=x, triangles=lat.triangles, reference=lat.points,
+                   point_data=dict(deficit=meas["fields"]["deficit"], K=meas["fields"]["K"]),
+                   fields=meas["fields"])
     return result, surface
 
 

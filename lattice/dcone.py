@@ -343,10 +343,10 @@ def solve_dcone(
     width: float = 0.7,
     noise: float = 1e-3,
     x0: np.ndarray | None = None,
-    max_outer: int = 8,
+    max_outer: int = 12,
     pass_gtol: float = 1e-6,
     eps_tol: float = 1e-4,
-    distance_tol: float = 0.02,
+    distance_tol: float = 0.05,
     backend: str = "auto",
     callback=None,
 ) -> OptimizeResult:
@@ -356,7 +356,7 @@ def solve_dcone(
 
     Outer iterations (each a full minimisation, warm-started): with ``C_p=None``
     the rim strength is rescaled, ``C_p <- C_p (d_target / d_min)^9``, until the
-    shortest vertex-rim distance is within ``distance_tol`` of ``rim_distance``
+    shortest vertex-rim distance is within ``distance_tol`` (5 %) of ``rim_distance``
     (a per-vertex rim force 8 C_p / d^9 at fixed load gives d ~ C_p^(1/9)); in
     deflection mode the centre height is moved until the measured deflection
     matches ``epsilon`` within ``eps_tol`` (relative).

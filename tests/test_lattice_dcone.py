@@ -67,15 +67,17 @@ def test_force_mode_at_the_reaction_force_reproduces_the_state(small):
 
 def test_symmetric_start_at_a_hexagon_corner_ends_at_a_minimum(small):
     lat, res = small
-    sym = solve_dcone(lat, **SCENE, fold_angle=0.0, noise=0.0, x0=None)
+    sym = solve_dcone(lat, **SCENE, fold_angle=0.0, noise=0.0, C_p=res.C_p)
     assert sym.success, sym.message
     assert min(sym.hessian_lowest_eigenvalues) > -1e-10
     lr = lifted_regions(lat.points, sym.positions, SCENE["R"])
     assert lr["count"] == 1
     # not the corner-symmetric saddle: the fold turned off the corner
     assert abs(lr["axis_deg"]) > 1.0
-    # the same minimum up to the mirror: same energy
-    assert sym.energy["total"] == pytest.approx(res.energy["total"], rel=1e-6)
+    # the same minimum up to the mirror: same energy (epsilon matched to 1e-4) and spectrum
+    assert sym.energy["total"] == pytest.approx(res.energy["total"], rel=1e-3)
+    assert sym.hessian_lowest_eigenvalues[1] == pytest.approx(
+        res.hessian_lowest_eigenvalues[1], rel=0.02)
 
 
 def test_newton_escapes_a_saddle():

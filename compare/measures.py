@@ -1,0 +1,186 @@
+"""The paper's curvature and shape measures of one solved d-cone (Sec. III).
+
+:func:`dcone_measures` turns (reference, deformed, triangles) of any model into
+the ``curvature`` block of ``result.json`` and the profile data of the figures.
+Regions are defined in material coordinates and scaled with the rim radius
+from the paper's values at R = 38 a.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from compare.curvature import (
+    angle_deficit,
+    band_integrals,
+    curvature_tensor,
+    material_polar,
+    region_integrals,
+    vertex_areas,
+)
+from compare.shape import lifted_regions, rim_gap
+
+PAPER_R = 38.0  # the paper's regions below are given at R = 38 a
+
+
+def K0(epsilon: float, R: float) -> float:
+    """K0 = (epsilon / (R sqrt(1 + epsilon^2)))^2: C_tt^2 of the ideal cone at the rim."""
+    return float((epsilon / (R * np.sqrt(1 + epsilon**2))) ** 2)
+
+
+def profile_along(reference, deformed, direction_deg, half_width=0.5, r_min=0.0):
+    """Heights along a material ray: vertices within ``half_width`` of the ray.
+
+    Returns
+    -------
+    r, rho, z : arrays
+        Material radius, deformed horizontal distance and height, sorted by r.
+    """
+    d = np.radians(direction_deg)
+    u = np.array([np.cos(d), np.sin(d)])
+    ref = np.asarray(reference)[:, :2]
+    along = ref @ u
+    perp = np.abs(ref @ np.array([-u[1], u[0]]))
+    sel = (perp <= half_width) & (along >= r_min)
+    order = np.argsort(along[sel])
+    x = np.asarray(deformed)[sel][order]
+    return along[sel][order], np.hypot(x[:, 0], x[:, 1]), x[:, 2]
+
+
+def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -> dict:
+    """All curvature and shape measures of a solved d-cone.
+
+    Parameters
+    ----------
+    reference, deformed : (N, 3) arrays
+    triangles : (M, 3) int array
+    R : float
+        Rim radius.
+    epsilon : float
+        Measured deflection (for K0).
+    band_width : float
+        Width of the bands A_j (the paper: one lattice spacing).
+
+    Returns
+    -------
+    dict
+        ``curvature`` (the result.json block), ``profile_slope_OP``,
+        ``aperture_deg``, ``lifted_regions``, ``buckled_axis_deg``, and
+        ``fields`` (per-vertex ``deficit``, ``K``; OP profile arrays) for figures.
+    """
+    ref = np.asarray(reference, dtype=float)
+    x = np.asarray(deformed, dtype=float)
+    tri = np.asarray(triangles)
+    s = R / PAPER_R
+    lr = lifted_regions(ref, x, R)
+    axis = 0.0 if lr["axis_deg"] is None else lr["axis_deg"]
+    deficit = angle_deficit(ref, x, tri)
+    area = vertex_areas(ref, tri)
+    K = deficit / area
+    k0 = K0(epsilon, R)
+    r, th = material_polar(ref, axis)
+
+    def pair(d):
+        return {"int_K": d["int_K"], "int_abs_K": d["int_abs_K"]}
+
+    sector = region_integrals(deficit, ref, (20 * s, 59 * s), (5 * np.pi / 6, 7 * np.pi / 6), axis)
+    core = region_integrals(deficit, ref, (0.0, 20 * s))
+    rim_region = region_integrals(deficit, ref, (20 * s, 50 * s))
+    edge_region = region_integrals(deficit, ref, (50 * s, np.inf))
+    bands = band_integrals(deficit, ref, band_width)
+
+    # profile along OP, 5 pi / 6 from the buckled axis, and its straight-line fit
+    r_op, rho_op, z_op = profile_along(ref, x, axis + 150.0)
+    fit = r_op >= 0.1 * R
+    slope, icpt = np.polyfit(rho_op[fit], z_op[fit], 1) if fit.sum() >= 3 else (np.nan, np.nan)
+    resid = z_op - (slope * rho_op + icpt)
+
+    # contacting rim: per contact azimuth the vertex of smallest gap
+    gap = rim_gap(x, R)
+    near = np.abs(r - R * np.sqrt(1 + epsilon**2)) <= 3.0
+    half_ap = np.radians(lr["aperture_deg"]) / 2 if lr["count"] else 0.0
+    contact_side = np.abs(th) > half_ap + np.radians(5.0)
+    cand = np.flatnonzero(near & contact_side)
+    nb = max(24, int(2 * np.pi * R / 1.5))
+    phi = np.mod(th[cand], 2 * np.pi)
+    b = np.minimum((phi / (2 * np.pi) * nb).astype(int), nb - 1)
+    best = {}
+    for i, bi in zip(cand, b, strict=True):
+        if bi not in best or gap[i] < gap[best[bi]]:
+            best[bi] = i
+    rim_vertices = np.array(sorted(best.values()), dtype=int)
+    K_rim = float(np.mean(K[rim_vertices])) if len(rim_vertices) else float("nan")
+    r_contact = float(np.mean(r[rim_vertices])) if len(rim_vertices) else float("nan")
+
+    # radial K profile over the contacting side, and the negative band around the rim
+    side = contact_side & (r > 0)
+    rb = np.floor(r[side] / band_width).astype(int)
+    nrb = rb.max() + 1 if len(rb) else 1
+    cnt = np.bincount(rb, minlength=nrb)
+    Kprof = np.divide(np.bincount(rb, K[side], minlength=nrb), cnt, out=np.full(nrb, np.nan),
+                      where=cnt > 0)
+    rc_bin = int(r_contact // band_width) if np.isfinite(r_contact) else None
+    neg_width = float("nan")
+    if rc_bin is not None and rc_bin < nrb:
+        # nearest negative bin to the contact radius, then its run
+        negs = np.flatnonzero(Kprof < 0)
+        if len(negs):
+            c0 = negs[np.argmin(np.abs(negs - rc_bin))]
+            lo = hi = c0
+            while lo - 1 >= 0 and Kprof[lo - 1] < 0:
+                lo -= 1
+            while hi + 1 < nrb and Kprof[hi + 1] < 0:
+                hi += 1
+            neg_width = float((hi - lo + 1) * band_width)
+
+    # scheme 1 and the ratio C_rr / C_tt at the contacting rim
+    ct = curvature_tensor(ref, x, tri)
+    cr, cth = material_polar(ct["centroid"], axis)
+    rim_tri = (np.abs(cr - r_contact) <= 1.0) & (np.abs(cth) > half_ap + np.radians(5.0)) & \
+        np.isfinite(ct["K"])
+    crr_ctt = float(np.mean(ct["C_rr"][rim_tri]) / np.mean(ct["C_tt"][rim_tri])) \
+        if rim_tri.any() else float("nan")
+    # scheme agreement: vertex K from scheme 1 (mean of incident triangles)
+    k1 = np.zeros(len(ref))
+    n1 = np.zeros(len(ref))
+    good = np.isfinite(ct["K"])
+    for c in range(3):
+        np.add.at(k1, tri[good, c], ct["K"][good])
+        np.add.at(n1, tri[good, c], 1.0)
+    k1 = np.divide(k1, n1, out=np.full(len(ref), np.nan), where=n1 > 0)
+
+    def agreement(mask):
+        m = mask & np.isfinite(k1)
+        if not m.any():
+            return None
+        return float(np.sum(np.abs(k1[m] - K[m])) / max(np.sum(np.abs(K[m])), 1e-300))
+
+    curvature = dict(
+        deficit_sum=float(deficit.sum()),
+        K0=k0,
+        K_rim=K_rim,
+        K_rim_over_K0=K_rim / k0 if k0 > 0 else float("nan"),
+        r_contact=r_contact,
+        rim_points=int(len(rim_vertices)),
+        sector_band=pair(sector),
+        core=pair(core),
+        rim_region=pair(rim_region),
+        edge_region=pair(edge_region),
+        bands=[{"j": d["j"], "int_K": d["int_K"], "int_abs_K": d["int_abs_K"]} for d in bands],
+        Crr_over_Ctt_rim=crr_ctt,
+        negative_band_width=neg_width,
+        scheme1_vs_deficit=dict(
+            core=agreement(r < 20 * s), outside_core=agreement(r >= 20 * s)),
+        regions_scaled_by=s,
+    )
+    return dict(
+        curvature=curvature,
+        profile_slope_OP=float(slope),
+        aperture_deg=float(lr["aperture_deg"]),
+        lifted_regions=int(lr["count"]),
+        buckled_axis_deg=lr["axis_deg"],
+        takeoff_deg=lr["takeoff_deg"],
+        fields=dict(deficit=deficit, K=K, K_scheme1=k1, op_r=r_op, op_rho=rho_op, op_z=z_op,
+                    op_residual=resid, op_fit=(float(slope), float(icpt)),
+                    radial_K=Kprof, radial_width=band_width),
+    )

@@ -1,0 +1,280 @@
+"""``dcone paper``: reproduce Wang & Witten's Sec. III in one command.
+
+Runs the paper's scene and a thickness series, then writes the figures
+(Figs. 1-5), the table of band integrals beside the published values, and a
+Markdown and a self-contained HTML report. Each solve is an ordinary run
+directory under ``OUT/runs/`` and is reused when its resolved config is
+unchanged and it converged.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+from pathlib import Path
+
+import numpy as np
+
+from compare.config import load_scene, to_toml
+from compare.output import provenance, write_run, write_surface
+from compare.run import json_ready, run_scene
+
+# Wang & Witten (2009), Sec. III, at h = 0.102 a, R = 38 a, R_p = 60 a, epsilon = 0.095
+PUBLISHED = {
+    "sector_band": {"int_K": -5.5e-5, "int_abs_K": 2.8e-3},
+    "core": {"int_K": 2.5e-4, "int_abs_K": 1.0e-1},
+    "rim_region": {"int_K": -1.5e-3, "int_abs_K": 2.7e-2},
+    "profile_slope_OP": -0.092,
+    "aperture_deg": 139.0,  # Cerda & Mahadevan, quoted in the paper's introduction
+}
+REGION_LABELS = {
+    "sector_band": "sector band θ∈[5π/6, 7π/6], r∈[20a, 59a]",
+    "core": "core 0 ≤ r ≤ 20a",
+    "rim_region": "rim region 20a < r ≤ 50a",
+    "edge_region": "edge region 50a < r ≤ 60a",
+}
+
+
+def paper_plan(quick: bool) -> dict:
+    """Scenes of the reproduction: the preset, the main h and the thickness series."""
+    if quick:
+        return dict(preset="small", main=0.1, series=[0.2, 0.1, 0.05, 0.035], note=(
+            "quick: the small scene (R_p = 20, R = 13, epsilon = 0.15), four thicknesses; "
+            "the paper's regions are scaled by R/38"))
+    return dict(preset="paper", main=0.102, series=[0.2, 0.15, 0.102, 0.07, 0.05, 0.035],
+                note="the paper's scene (R_p = 60, R = 38, epsilon = 0.095), six thicknesses")
+
+
+def _run_one(out: Path, preset: str, h: float, progress=None):
+    scene = load_scene(preset=preset, overrides=[f"sheet.thickness={h}"])
+    cfg = to_toml(scene.model_dump())
+    d = out / "runs" / f"h{h:.4f}"
+    if (d / "result.json").exists() and (d / "config.toml").exists():
+        old = json.loads((d / "result.json").read_text())
+        if (d / "config.toml").read_text() == cfg and old.get("converged"):
+            import meshio
+
+            m = meshio.read(d / "surface.vtu")
+            surf = dict(points=m.points, triangles=m.cells_dict["triangle"],
+                        reference=m.point_data["reference"])
+            return old, surf
+    result, surf = run_scene(scene, progress)
+    result["provenance"] = provenance()
+    result = json_ready(result)
+
+    def writer(path, s=surf):
+        write_surface(path, s["points"], s["triangles"],
+                      {"reference": s["reference"], **s.get("point_data", {})})
+
+    write_run(d, {"config.toml": cfg, "result.json": result, "surface.vtu": writer},
+              overwrite=True)
+    return result, surf
+
+
+def reproduce_paper(out: Path, quick: bool = False, progress=None, log=None) -> dict:
+    """Run the reproduction and write figures and reports into ``out``.
+
+    Returns the summary written to ``OUT/paper.json``.
+    """
+    from compare import figures
+    from compare.measures import dcone_measures
+
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    plan = paper_plan(quick)
+    runs = {}
+    for h in sorted(set(plan["series"]) | {plan["main"]}, reverse=True):
+        if log:
+            log(f"solving h = {h} ...")
+        runs[h] = _run_one(out, plan["preset"], h, progress)
+    main_res, main_surf = runs[plan["main"]]
+    R = main_res["parameters"]["R"]
+    figs = {}
+    meas = {}
+    for h, (res, surf) in runs.items():
+        meas[h] = dcone_measures(surf["reference"], surf["points"], surf["triangles"], R,
+                                 res["epsilon"])
+    mm = meas[plan["main"]]
+    f = mm["fields"]
+    axis = mm["buckled_axis_deg"] or 0.0
+    figs["fig1"] = figures.fig1_dcone(main_surf["points"], main_surf["triangles"],
+                                      main_surf["reference"], axis, R, out / "fig1_dcone.png")
+    figs["fig2"] = figures.fig2_profile(f["op_rho"], f["op_z"], f["op_fit"], R,
+                                        out / "fig2_profile.png")
+    k0 = mm["curvature"]["K0"]
+    figs["fig3a"] = figures.fig3_density(main_surf["reference"], main_surf["triangles"], f["K"],
+                                         k0, out / "fig3_density.png")
+    other = min(runs, key=lambda hh: (hh == plan["main"], abs(np.log(hh / plan["main"]) + 0.7)))
+    prof = []
+    for h in (plan["main"], other):
+        ff = meas[h]["fields"]
+        r = (np.arange(len(ff["radial_K"])) + 0.5) * ff["radial_width"]
+        prof.append((f"h = {h}", r, ff["radial_K"] / meas[h]["curvature"]["K0"]))
+    figs["fig3b"] = figures.fig3_radial(prof, out / "fig3_radial.png")
+    figs["fig4"] = figures.fig4_bands(
+        [(f"h = {h}", meas[h]["curvature"]["bands"]) for h in (plan["main"], other)],
+        out / "fig4_bands.png")
+    hs = sorted(runs)
+    ratio = [meas[h]["curvature"]["K_rim_over_K0"] for h in hs]
+    figs["fig5"] = figures.fig5_krim(hs, ratio, out / "fig5_Krim_vs_h.png")
+    ok = [np.isfinite(r) and r != 0 for r in ratio]
+    hv = np.array(hs)[ok]
+    rv = np.abs(np.array(ratio)[ok])
+    exponent = float(np.polyfit(np.log(hv), np.log(rv), 1)[0]) if len(hv) >= 2 else None
+    summary = dict(
+        plan=plan,
+        main=dict(h=plan["main"], curvature=mm["curvature"],
+                  profile_slope_OP=mm["profile_slope_OP"], aperture_deg=mm["aperture_deg"],
+                  lifted_regions=mm["lifted_regions"], epsilon=main_res["epsilon"],
+                  converged=main_res["converged"]),
+        series=[dict(h=h, converged=runs[h][0]["converged"], iterations=runs[h][0]["iterations"],
+                     wall_seconds=runs[h][0].get("wall_seconds"), epsilon=runs[h][0]["epsilon"],
+                     lifted_regions=meas[h]["lifted_regions"],
+                     aperture_deg=meas[h]["aperture_deg"],
+                     profile_slope_OP=meas[h]["profile_slope_OP"],
+                     K_rim_over_K0=meas[h]["curvature"]["K_rim_over_K0"],
+                     Crr_over_Ctt_rim=meas[h]["curvature"]["Crr_over_Ctt_rim"],
+                     negative_band_width=meas[h]["curvature"]["negative_band_width"],
+                     sector_band=meas[h]["curvature"]["sector_band"]) for h in hs],
+        Krim_exponent=exponent,
+        published=PUBLISHED,
+        figures={k: v.name for k, v in figs.items()},
+    )
+    summary = json_ready(summary)
+    (out / "paper.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    md = _markdown(summary)
+    (out / "report.md").write_text(md)
+    (out / "report.html").write_text(_html(md, out, figs))
+    return summary
+
+
+def _fmt(v):
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+def _markdown(s: dict) -> str:
+    m = s["main"]
+    c = m["curvature"]
+    lines = [
+        "# Wang & Witten (2009) reproduced with dcone",
+        "",
+        f"Scenes: {s['plan']['note']}. Main thickness h = {m['h']} a "
+        f"(measured ε = {m['epsilon']:.4f}, converged: {m['converged']}, "
+        f"lifted regions: {m['lifted_regions']}).",
+        "",
+        "## Band integrals (Sec. III)",
+        "",
+        "| region | ∫K dA (ours) | ∫K dA (paper) | ∫\\|K\\| dA (ours) | ∫\\|K\\| dA (paper) "
+        "| \\|∫K\\|/∫\\|K\\| (ours) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key in ("sector_band", "core", "rim_region", "edge_region"):
+        pub = s["published"].get(key, {})
+        lines.append(
+            f"| {REGION_LABELS[key]} | {_fmt(c[key]['int_K'])} | {_fmt(pub.get('int_K'))} | "
+            f"{_fmt(c[key]['int_abs_K'])} | {_fmt(pub.get('int_abs_K'))} | "
+            f"{_fmt(abs(c[key]['int_K']) / c[key]['int_abs_K'])} |")
+    lines += [
+        "",
+        "## Shape",
+        "",
+        "| measure | ours | paper |",
+        "|---|---|---|",
+        f"| profile slope along OP (Fig. 2) | {_fmt(m['profile_slope_OP'])} | "
+        f"{s['published']['profile_slope_OP']} |",
+        f"| aperture of the lifted region (deg) | {_fmt(m['aperture_deg'])} | "
+        f"{s['published']['aperture_deg']} (Cerda & Mahadevan) |",
+        f"| C_rr/C_θθ at the contacting rim | {_fmt(c['Crr_over_Ctt_rim'])} | "
+        "≈ −1 (Liang & Witten) |",
+        f"| K_rim/K0 | {_fmt(c['K_rim_over_K0'])} | → 1 in magnitude as h → 0 (Fig. 5) |",
+        f"| Σ angle deficits | {_fmt(c['deficit_sum'])} | ~1e-10 |",
+        "",
+        "## Thickness series (Fig. 5)",
+        "",
+        "| h | converged | iterations | ε | lifted | aperture | slope OP | K_rim/K0 | "
+        "C_rr/C_θθ | −K band width | sector ∫K | sector ∫\\|K\\| |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in s["series"]:
+        lines.append(
+            f"| {r['h']} | {r['converged']} | {r['iterations']} | {_fmt(r['epsilon'])} | "
+            f"{r['lifted_regions']} | {_fmt(r['aperture_deg'])} | {_fmt(r['profile_slope_OP'])} | "
+            f"{_fmt(r['K_rim_over_K0'])} | {_fmt(r['Crr_over_Ctt_rim'])} | "
+            f"{_fmt(r['negative_band_width'])} | {_fmt(r['sector_band']['int_K'])} | "
+            f"{_fmt(r['sector_band']['int_abs_K'])} |")
+    ex = s["Krim_exponent"]
+    lines += [
+        "",
+        f"Power-law fit |K_rim|/K0 ∝ h^p over the series: p = {_fmt(ex)}. Wang & Witten (2009) "
+        "read a trend towards 1 as h → 0; Wang (2011) reports a continued fall ∝ (h/R)^(1/3) "
+        "over a wider range. Both are shown against the measured points, neither is built in.",
+        "",
+        "## Where we differ and why",
+        "",
+        "- The paper does not give C_p or F. We calibrate C_p so that the shortest vertex–rim "
+        "distance is one lattice spacing (its stated rule) and prescribe ε, measured from the "
+        "contact height.",
+        "- The other thicknesses of the paper's Figs. 3 and 5 are not given; ours are listed "
+        "above.",
+        "- K_rim is the angle-deficit K at the vertex nearest the rim in each contacting azimuth "
+        "bin, averaged; it is negative (C_rr and C_θθ have opposite signs), so K/K0 is "
+        "negative; "
+        "Fig. 5 plots its magnitude.",
+        "- The aperture is the azimuthal extent where the gap to the rim exceeds 1.5× the "
+        "stand-off; Cerda & Mahadevan's 139° is for an inextensible sheet extending far beyond "
+        "the rim, ours reaches to 1.37 R.",
+        "",
+        "## Figures",
+        "",
+    ]
+    for k, name in s["figures"].items():
+        lines.append(f"![{k}]({name})")
+    return "\n".join(lines) + "\n"
+
+
+def _html(md: str, out: Path, figs: dict) -> str:
+    """A self-contained HTML page: the Markdown tables rendered, PNGs inlined."""
+    import html
+
+    body = []
+    in_table = False
+    for line in md.splitlines():
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            if set(line) <= set("|-"):
+                continue
+            if not in_table:
+                body.append("<table>")
+                in_table = True
+                tag = "th"
+            else:
+                tag = "td"
+            body.append("<tr>" + "".join(
+                f"<{tag}>{html.escape(c.replace(chr(92), ''))}</{tag}>" for c in cells) + "</tr>")
+            continue
+        if in_table:
+            body.append("</table>")
+            in_table = False
+        if line.startswith("!["):
+            name = line[line.index("(") + 1 : -1]
+            data = base64.b64encode((out / name).read_bytes()).decode()
+            body.append(f'<p><img alt="{name}" src="data:image/png;base64,{data}"></p>')
+        elif line.startswith("# "):
+            body.append(f"<h1>{html.escape(line[2:])}</h1>")
+        elif line.startswith("## "):
+            body.append(f"<h2>{html.escape(line[3:])}</h2>")
+        elif line.startswith("- "):
+            body.append(f"<li>{html.escape(line[2:])}</li>")
+        elif line.strip():
+            body.append(f"<p>{html.escape(line)}</p>")
+    if in_table:
+        body.append("</table>")
+    style = ("body{font-family:sans-serif;max-width:60em;margin:auto}"
+             "table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 6px}"
+             "img{max-width:100%}")
+    return (f"<!doctype html><html><head><meta charset='utf-8'><title>dcone paper</title>"
+            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")
