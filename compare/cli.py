@@ -104,7 +104,7 @@ def run(
 @app.command()
 def paper(
     out: Path = typer.Option(..., "--out", help="directory for runs, figures and reports"),
-    quick: bool = typer.Option(False, "--quick", help="small sheet, four thicknesses"),
+    quick: bool = typer.Option(False, "--quick", help="small sheet, three thicknesses"),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="progress bar"),
 ):
     """Reproduce Wang & Witten Sec. III: Figs. 1-5, the band-integral table, a report.

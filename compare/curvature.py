@@ -39,10 +39,15 @@ def _as3(x: np.ndarray) -> np.ndarray:
     return x
 
 
+def triangle_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Area of each triangle, (M,)."""
+    p = _as3(points)[triangles]
+    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+
+
 def vertex_areas(reference: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """One third of the incident reference triangle areas, (N,) (barycentric cells)."""
-    p = _as3(reference)[triangles]
-    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    area = triangle_areas(reference, triangles)
     return np.bincount(triangles.ravel(), np.repeat(area / 3.0, 3), minlength=len(reference))
 
 

@@ -16,6 +16,7 @@ from compare.curvature import (
     curvature_tensor,
     material_polar,
     region_integrals,
+    triangle_areas,
     vertex_areas,
 )
 from compare.shape import lifted_regions, rim_gap
@@ -140,20 +141,33 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
         np.isfinite(ct["K"])
     crr_ctt = float(np.mean(ct["C_rr"][rim_tri]) / np.mean(ct["C_tt"][rim_tri])) \
         if rim_tri.any() else float("nan")
-    # scheme agreement: vertex K from scheme 1 (mean of incident triangles)
+    # scheme agreement, band by band: int_j K from the deficits against
+    # sum over the band's triangles of K_scheme1 x area (both exact for a
+    # smooth K at lattice resolution; scheme 1 fails where curvature ~ 1/a)
+    tri_area = triangle_areas(ref, tri)
+    good = np.isfinite(ct["K"])
+    jt = np.floor(cr[good] / band_width).astype(int)
+    jv = np.floor(r / band_width).astype(int)
+    nj = max(jt.max(initial=0), jv.max(initial=0)) + 1
+    b1 = np.bincount(jt, ct["K"][good] * tri_area[good], minlength=nj)
+    bd = np.bincount(jv, deficit, minlength=nj)
+    covered = np.bincount(jt, tri_area[good], minlength=nj) / np.maximum(
+        np.bincount(jv, area, minlength=nj), 1e-300)
+    full = covered > 0.95  # bands whose triangles all have a scheme-1 patch
+
+    def agreement(mask):
+        m = mask & full
+        if not m.any():
+            return None
+        return float(np.sum(np.abs(b1[m] - bd[m])) / max(np.sum(np.abs(bd[m])), 1e-300))
+
+    jr = (np.arange(nj) + 0.5) * band_width
     k1 = np.zeros(len(ref))
     n1 = np.zeros(len(ref))
-    good = np.isfinite(ct["K"])
     for c in range(3):
         np.add.at(k1, tri[good, c], ct["K"][good])
         np.add.at(n1, tri[good, c], 1.0)
     k1 = np.divide(k1, n1, out=np.full(len(ref), np.nan), where=n1 > 0)
-
-    def agreement(mask):
-        m = mask & np.isfinite(k1)
-        if not m.any():
-            return None
-        return float(np.sum(np.abs(k1[m] - K[m])) / max(np.sum(np.abs(K[m])), 1e-300))
 
     curvature = dict(
         deficit_sum=float(deficit.sum()),
@@ -170,7 +184,7 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
         Crr_over_Ctt_rim=crr_ctt,
         negative_band_width=neg_width,
         scheme1_vs_deficit=dict(
-            core=agreement(r < 20 * s), outside_core=agreement(r >= 20 * s)),
+            core=agreement(jr < 20 * s), outside_core=agreement(jr >= 20 * s)),
         regions_scaled_by=s,
     )
     return dict(
@@ -180,7 +194,8 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
         lifted_regions=int(lr["count"]),
         buckled_axis_deg=lr["axis_deg"],
         takeoff_deg=lr["takeoff_deg"],
-        fields=dict(deficit=deficit, K=K, K_scheme1=k1, op_r=r_op, op_rho=rho_op, op_z=z_op,
+        fields=dict(deficit=deficit, K=K, K_scheme1=k1, bands_scheme1=b1, bands_deficit=bd,
+                    op_r=r_op, op_rho=rho_op, op_z=z_op,
                     op_residual=resid, op_fit=(float(slope), float(icpt)),
                     radial_K=Kprof, radial_width=band_width),
     )

@@ -38,8 +38,8 @@ REGION_LABELS = {
 def paper_plan(quick: bool) -> dict:
     """Scenes of the reproduction: the preset, the main h and the thickness series."""
     if quick:
-        return dict(preset="small", main=0.1, series=[0.2, 0.1, 0.05, 0.035], note=(
-            "quick: the small scene (R_p = 20, R = 13, epsilon = 0.15), four thicknesses; "
+        return dict(preset="small", main=0.1, series=[0.2, 0.1, 0.05], note=(
+            "quick: the small scene (R_p = 20, R = 13, epsilon = 0.15), three thicknesses; "
             "the paper's regions are scaled by R/38"))
     return dict(preset="paper", main=0.102, series=[0.2, 0.15, 0.102, 0.07, 0.05, 0.035],
                 note="the paper's scene (R_p = 60, R = 38, epsilon = 0.095), six thicknesses")
