@@ -7,7 +7,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
 
-.PHONY: demo test test-all lint bench clean
+.PHONY: demo paper test test-all lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,7 +22,11 @@ $(STAMP_TEST): pyproject.toml | $(BIN)/python
 	touch $@ $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/dcone run --preset paper --out results/paper
+	$(BIN)/dcone run --preset paper --out results/paper --overwrite
+	$(BIN)/dcone paper --quick --out results/paper-quick
+
+paper: $(STAMP)
+	$(BIN)/dcone paper --out results/paper-full
 
 test: $(STAMP_TEST)
 	$(BIN)/python -m pytest -q

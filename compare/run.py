@@ -62,6 +62,7 @@ def run_lattice(scene: Scene, callback=None):
         function_evaluations=int(sol.nfev),
         hessian_evaluations=int(sol.nhev),
         outer_iterations=int(sol.outer_iterations),
+        wall_seconds=float(sol.wall_seconds),
         force_norm_inf=float(sol.force_norm_inf),
         energy=sol.energy,
         epsilon=float(sol.epsilon),
