@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dcone.assembly import scatter_rows
+
 
 @dataclass(frozen=True)
 class Term:
@@ -73,9 +75,7 @@ def stretching_energy(
     energy = 0.5 * k * float(stretch @ stretch)
     u = d / length[:, None]
     f = (k * stretch)[:, None] * u
-    grad = np.zeros_like(x)
-    np.add.at(grad, j, f)
-    np.subtract.at(grad, i, f)
+    grad = scatter_rows(np.concatenate([j, i]), np.concatenate([f, -f]), len(x))
     if not hessian:
         return Term(energy, grad)
     uu = u[:, :, None] * u[:, None, :]
@@ -134,9 +134,7 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
     fa2, fb2 = np.cross(b2, g2), np.cross(g2, a2)
     dfi = -fa1 - fb1 + fa2
     dfj = fa1 - fa2 - fb2
-    grad = np.zeros_like(x)
-    for c, df in zip(range(4), (dfi, dfj, fb1, fb2), strict=True):
-        np.add.at(grad, hinges[:, c], -J * df)
+    grad = scatter_rows(hinges.T, -J * np.concatenate([dfi, dfj, fb1, fb2]), len(x))
     if not hessian:
         return Term(energy, grad)
     nh = len(hinges)

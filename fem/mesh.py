@@ -1,0 +1,186 @@
+"""gmsh meshes of the sheet (disk or regular hexagon) with the rim circle and
+the centre embedded, refined near both.
+
+The physics core gets plain arrays; gmsh runs here and nowhere else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SheetMesh:
+    """A triangulated flat sheet.
+
+    Attributes
+    ----------
+    points : (N, 2) array
+        Vertex positions (reference, material coordinates).
+    triangles : (M, 3) int array
+        Counter-clockwise triangles.
+    rim_edges : (E, 2) int array
+        Mesh edges on the rim circle r = R (empty if no rim).
+    centre : int
+        Index of the vertex at the origin.
+    boundary_edges : (B, 2) int array
+        Edges on the outer boundary.
+    """
+
+    points: np.ndarray
+    triangles: np.ndarray
+    rim_edges: np.ndarray
+    centre: int
+    boundary_edges: np.ndarray
+
+
+def _import_gmsh():
+    try:
+        import gmsh
+    except (ImportError, OSError) as exc:  # the wheel links libGLU, libXcursor, ...
+        raise ImportError(
+            f"gmsh could not be imported ({exc}); on Debian install libglu1-mesa and "
+            "libxcursor1 (the PyPI wheel links them)"
+        ) from exc
+    return gmsh
+
+
+def sheet_mesh(
+    shape: str,
+    size: float,
+    rim_radius: float | None,
+    mesh_size: float,
+    rim_size: float | None = None,
+    core_size: float | None = None,
+    refine_width: float | None = None,
+) -> SheetMesh:
+    """Mesh a disk of radius ``size`` or a hexagon of side ``size`` with gmsh.
+
+    Parameters
+    ----------
+    shape : {"disk", "hexagon"}
+        Outline; the hexagon has corners at polar angles 0, 60, ... deg (as the
+        lattice).
+    size : float
+        Disk radius or hexagon side.
+    rim_radius : float or None
+        Rim circle embedded as mesh edges (None: no rim).
+    mesh_size : float
+        Element size away from the rim and the core.
+    rim_size, core_size : float, optional
+        Element size at the rim circle and at the centre (default mesh_size / 3).
+    refine_width : float, optional
+        Distance over which the size grows back to ``mesh_size`` (default 0.25 size).
+
+    Returns
+    -------
+    SheetMesh
+    """
+    if shape not in ("disk", "hexagon"):
+        raise ValueError(f"sheet.shape must be 'disk' or 'hexagon', got {shape!r}")
+    if not mesh_size > 0:
+        raise ValueError(f"fem.mesh_size must be positive, got {mesh_size!r}")
+    gmsh = _import_gmsh()
+    rim_size = mesh_size / 3 if rim_size is None else rim_size
+    core_size = mesh_size / 3 if core_size is None else core_size
+    width = 0.25 * size if refine_width is None else refine_width
+    started = gmsh.isInitialized()
+    if not started:
+        gmsh.initialize(interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.option.setNumber("General.Verbosity", 0)
+        gmsh.model.add("sheet")
+        occ = gmsh.model.occ
+        if shape == "disk":
+            surf = occ.addDisk(0, 0, 0, size, size)
+        else:
+            ang = np.radians(np.arange(6) * 60.0)
+            pts = [occ.addPoint(size * np.cos(t), size * np.sin(t), 0) for t in ang]
+            lines = [occ.addLine(pts[i], pts[(i + 1) % 6]) for i in range(6)]
+            surf = occ.addPlaneSurface([occ.addCurveLoop(lines)])
+        centre = occ.addPoint(0, 0, 0)
+        tools = [(0, centre)]
+        if rim_radius is not None:
+            rim = occ.addCircle(0, 0, 0, rim_radius)
+            tools.append((1, rim))
+        out, _ = occ.fragment([(2, surf)], tools)
+        occ.synchronize()
+        # curves on the rim circle and the centre point after fragmenting
+        rim_curves = []
+        if rim_radius is not None:
+            for _, tag in gmsh.model.getEntities(1):
+                lo, hi = gmsh.model.getParametrizationBounds(1, tag)
+                ts = np.linspace(float(lo[0]), float(hi[0]), 5)
+                xyz = np.asarray(gmsh.model.getValue(1, tag, [float(t) for t in ts]))
+                r = np.hypot(xyz[0::3], xyz[1::3])
+                if np.allclose(r, rim_radius, rtol=1e-9, atol=1e-9):
+                    rim_curves.append(tag)
+        fields = []
+        f_c = gmsh.model.mesh.field.add("Distance")
+        centre_pts = [t for _, t in gmsh.model.getEntities(0)
+                      if np.hypot(*np.asarray(gmsh.model.getValue(0, t, []))[:2]) < 1e-12]
+        gmsh.model.mesh.field.setNumbers(f_c, "PointsList", centre_pts)
+        t_c = gmsh.model.mesh.field.add("Threshold")
+        gmsh.model.mesh.field.setNumber(t_c, "InField", f_c)
+        gmsh.model.mesh.field.setNumber(t_c, "SizeMin", core_size)
+        gmsh.model.mesh.field.setNumber(t_c, "SizeMax", mesh_size)
+        gmsh.model.mesh.field.setNumber(t_c, "DistMin", 0.0)
+        gmsh.model.mesh.field.setNumber(t_c, "DistMax", width)
+        fields.append(t_c)
+        if rim_curves:
+            f_r = gmsh.model.mesh.field.add("Distance")
+            gmsh.model.mesh.field.setNumbers(f_r, "CurvesList", rim_curves)
+            gmsh.model.mesh.field.setNumber(f_r, "Sampling", 400)
+            t_r = gmsh.model.mesh.field.add("Threshold")
+            gmsh.model.mesh.field.setNumber(t_r, "InField", f_r)
+            gmsh.model.mesh.field.setNumber(t_r, "SizeMin", rim_size)
+            gmsh.model.mesh.field.setNumber(t_r, "SizeMax", mesh_size)
+            gmsh.model.mesh.field.setNumber(t_r, "DistMin", 0.0)
+            gmsh.model.mesh.field.setNumber(t_r, "DistMax", width)
+            fields.append(t_r)
+        f_min = gmsh.model.mesh.field.add("Min")
+        gmsh.model.mesh.field.setNumbers(f_min, "FieldsList", fields)
+        gmsh.model.mesh.field.setAsBackgroundMesh(f_min)
+        gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+        gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+        gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+        gmsh.option.setNumber("Mesh.Algorithm", 6)
+        gmsh.model.mesh.generate(2)
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        index = {int(t): i for i, t in enumerate(tags)}
+        pts = coords.reshape(-1, 3)[:, :2]
+        tris = []
+        for _, tag in gmsh.model.getEntities(2):
+            types, _, nodes = gmsh.model.mesh.getElements(2, tag)
+            for ty, nd in zip(types, nodes, strict=True):
+                if ty == 2:
+                    tris.append(np.array([index[int(n)] for n in nd]).reshape(-1, 3))
+        tri = np.concatenate(tris)
+        rim_e = []
+        for tag in rim_curves:
+            types, _, nodes = gmsh.model.mesh.getElements(1, tag)
+            for ty, nd in zip(types, nodes, strict=True):
+                if ty == 1:
+                    rim_e.append(np.array([index[int(n)] for n in nd]).reshape(-1, 2))
+        gmsh.model.remove()
+    finally:
+        if not started:
+            gmsh.finalize()
+    # drop unused nodes (gmsh keeps geometry points), orient counter-clockwise
+    used = np.unique(tri)
+    remap = -np.ones(len(pts), dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    pts = pts[used]
+    tri = remap[tri]
+    rim_e = remap[np.concatenate(rim_e)] if rim_e else np.zeros((0, 2), dtype=np.int64)
+    p = pts[tri]
+    area = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (
+        p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0])
+    tri[area < 0] = tri[area < 0][:, [0, 2, 1]]
+    from dcone.topology import boundary_edges
+
+    centre_idx = int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))
+    return SheetMesh(pts, tri, rim_e, centre_idx, boundary_edges(tri))

@@ -1,0 +1,312 @@
+r"""Föppl–von Kármán plate in displacement form, solved by Newton's method.
+
+Unknowns: in-plane displacement u (vector P2 Lagrange) and deflection w
+(Morley), one mixed scikit-fem space. Energy per reference area
+
+.. math::
+    W = \tfrac12 N:\varepsilon + \tfrac{D}{2}(\operatorname{tr}\kappa)^2
+        + \kappa_G \det\kappa,\qquad
+    \varepsilon = \operatorname{sym}\nabla u + \tfrac12\nabla w\otimes\nabla w,\quad
+    \kappa = \nabla\nabla w,\\
+    N = \frac{Y_{2D}}{1-\nu^2}\,[(1-\nu)\,\varepsilon + \nu\,\operatorname{tr}\varepsilon\,I],
+
+minus the work of a uniform pressure q and a centre force F, plus a unilateral
+penalty on the embedded rim circle. The residual and the tangent are written
+out by hand (no autodiff); the Newton minimiser is :func:`dcone.newton.newton_minimize`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from fem.mesh import SheetMesh
+
+
+@dataclass
+class PlateModel:
+    """Material, boundary conditions and loads of one plate problem.
+
+    Attributes
+    ----------
+    young_2d, poisson : float
+        Stretching modulus Y h and Poisson ratio.
+    bending : float
+        Bending modulus D (kappa).
+    gaussian : float or None
+        Gaussian-curvature modulus kappa_G; None -> -(1 - nu) D.
+    edge_bending : {"free", "clamped", "simply_supported"}
+    edge_inplane : {"free", "immovable"}
+    pressure : float
+        Uniform load q along +z.
+    force : float or None
+        Centre point force F along +z.
+    deflection : float or None
+        Prescribed centre deflection w(0) (the reaction is reported).
+    rim_radius : float or None
+        Rim circle (contact unilateral: w <= rim_height there).
+    rim_height : float
+    rim_stiffness : float
+        Penalty stiffness per unit length of rim.
+    """
+
+    young_2d: float
+    poisson: float
+    bending: float
+    gaussian: float | None = None
+    edge_bending: str = "free"
+    edge_inplane: str = "free"
+    pressure: float = 0.0
+    force: float | None = None
+    deflection: float | None = None
+    rim_radius: float | None = None
+    rim_height: float = 0.0
+    rim_stiffness: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def kappa_g(self) -> float:
+        return -(1.0 - self.poisson) * self.bending if self.gaussian is None else self.gaussian
+
+
+def _cof(k):
+    """Cofactor of a 2x2 tensor field (2, 2, ...): d det(k) / dk."""
+    return np.array([[k[1, 1], -k[1, 0]], [-k[0, 1], k[0, 0]]])
+
+
+def _sym_outer(a, b):
+    o = np.einsum("i...,j...->ij...", a, b)
+    return 0.5 * (o + np.swapaxes(o, 0, 1))
+
+
+class FvKPlate:
+    """The discretised plate: bases, dof maps and the energy with derivatives.
+
+    Parameters
+    ----------
+    mesh : SheetMesh
+    model : PlateModel
+    intorder : int
+        Quadrature order (4 integrates the FvK energy exactly for P2/Morley).
+    """
+
+    def __init__(self, mesh: SheetMesh, model: PlateModel, intorder: int = 4):
+        from skfem import (
+            Basis,
+            ElementTriMorley,
+            ElementTriP2,
+            ElementVector,
+            FacetBasis,
+            MeshTri,
+        )
+
+        self.mesh = mesh
+        self.model = model
+        m = MeshTri(np.asarray(mesh.points, dtype=float).T.copy(),
+                    np.asarray(mesh.triangles, dtype=np.int64).T.copy())
+        self.skmesh = m
+        # a fresh element per mesh: Morley caches its basis on the instance
+        elem = ElementVector(ElementTriP2()) * ElementTriMorley()
+        self.basis = Basis(m, elem, intorder=intorder)
+        self.N = self.basis.N
+        self.w_nodal = self.basis.nodal_dofs[2]
+        self.u_nodal = self.basis.nodal_dofs[:2]
+        self.centre = int(mesh.centre)
+        self.centre_w = int(self.w_nodal[self.centre])
+        self.rim_basis = None
+        if model.rim_radius is not None and len(mesh.rim_edges) and model.rim_stiffness > 0:
+            key = {tuple(sorted(e)): i for i, e in enumerate(m.facets.T)}
+            facets = np.array([key[tuple(sorted(e))] for e in mesh.rim_edges])
+            self.rim_basis = FacetBasis(m, ElementVector(ElementTriP2()) * ElementTriMorley(),
+                                        facets=facets, intorder=intorder)
+        self.fixed = self._fixed_dofs()
+        self.free = np.setdiff1d(np.arange(self.N), self.fixed)
+        self._forms()
+
+    def _fixed_dofs(self):
+        b = self.basis
+        bf = self.skmesh.boundary_facets()
+        bd = b.get_dofs(bf)
+        fixed = []
+        md = self.model
+        if md.edge_inplane == "immovable":
+            fixed += [bd.nodal["u^1^1"], bd.nodal["u^2^1"], bd.facet["u^1^1"], bd.facet["u^2^1"]]
+        elif md.edge_inplane != "free":
+            raise ValueError(f"edge.inplane must be 'free' or 'immovable', got {md.edge_inplane!r}")
+        else:
+            fixed.append(self.u_nodal[:, self.centre])  # in-plane translation
+        if md.edge_bending == "clamped":
+            fixed += [bd.nodal["u^2"], bd.facet["u_n^2"]]
+        elif md.edge_bending == "simply_supported":
+            fixed.append(bd.nodal["u^2"])
+        elif md.edge_bending != "free":
+            raise ValueError(
+                f"edge.bending must be 'free', 'clamped' or 'simply_supported', got "
+                f"{md.edge_bending!r}")
+        if md.deflection is not None:
+            fixed.append([self.centre_w])
+        return np.unique(np.concatenate([np.ravel(f) for f in fixed]).astype(np.int64))
+
+    def _forms(self):
+        from skfem import BilinearForm, Functional, LinearForm
+        from skfem.helpers import dd, grad, sym_grad, trace
+
+        md = self.model
+        Y, nu, D, KG = md.young_2d, md.poisson, md.bending, md.kappa_g
+        c = Y / (1 - nu**2)
+        eye = np.eye(2)[:, :, None, None]
+
+        def stress(e):
+            return c * ((1 - nu) * e + nu * trace(e) * eye)
+
+        def strain(U, W):
+            return sym_grad(U) + 0.5 * np.einsum("i...,j...->ij...", grad(W), grad(W))
+
+        def ddot(a, b):
+            return np.einsum("ij...,ij...->...", a, b)
+
+        @Functional
+        def stretch(p):
+            e = strain(*p["prev"])
+            return 0.5 * ddot(stress(e), e)
+
+        @Functional
+        def bend(p):
+            k = dd(p["prev"][1])
+            return 0.5 * D * trace(k) ** 2 + KG * (k[0, 0] * k[1, 1] - k[0, 1] * k[1, 0])
+
+        @Functional
+        def load(p):
+            return -md.pressure * p["prev"][1]
+
+        @LinearForm
+        def residual(v, z, p):
+            U, W = p["prev"]
+            n = stress(strain(U, W))
+            k = dd(W)
+            return (ddot(n, sym_grad(v) + _sym_outer(grad(W), grad(z)))
+                    + D * trace(k) * trace(dd(z)) + KG * ddot(_cof(k), dd(z))
+                    - md.pressure * z)
+
+        @BilinearForm
+        def tangent(u, w, v, z, p):
+            U, W = p["prev"]
+            n = stress(strain(U, W))
+            de_trial = sym_grad(u) + _sym_outer(grad(W), grad(w))
+            de_test = sym_grad(v) + _sym_outer(grad(W), grad(z))
+            return (ddot(stress(de_trial), de_test) + ddot(n, _sym_outer(grad(w), grad(z)))
+                    + D * trace(dd(w)) * trace(dd(z)) + KG * ddot(_cof(dd(w)), dd(z)))
+
+        kr, hr = md.rim_stiffness, md.rim_height
+
+        @Functional
+        def rim_energy(p):
+            gap = np.maximum(p["prev"][1] - hr, 0.0)
+            return 0.5 * kr * gap**2
+
+        @LinearForm
+        def rim_residual(v, z, p):
+            return kr * np.maximum(p["prev"][1] - hr, 0.0) * z
+
+        @BilinearForm
+        def rim_tangent(u, w, v, z, p):
+            return kr * (p["prev"][1] > hr) * w * z
+
+        self._f = dict(stretch=stretch, bend=bend, load=load, residual=residual,
+                       tangent=tangent, rim_energy=rim_energy, rim_residual=rim_residual,
+                       rim_tangent=rim_tangent)
+
+    def energy_terms(self, x: np.ndarray) -> dict:
+        """``stretch``, ``bend``, ``rim``, ``push`` (and ``pressure``) energies of state x."""
+        f = self._f
+        ip = self.basis.interpolate(x)
+        out = dict(stretch=float(f["stretch"].assemble(self.basis, prev=ip)),
+                   bend=float(f["bend"].assemble(self.basis, prev=ip)))
+        out["pressure"] = float(f["load"].assemble(self.basis, prev=ip)) if self.model.pressure \
+            else 0.0
+        out["rim"] = float(f["rim_energy"].assemble(self.rim_basis,
+                                                    prev=self.rim_basis.interpolate(x))) \
+            if self.rim_basis is not None else 0.0
+        out["push"] = -self.model.force * x[self.centre_w] if self.model.force else 0.0
+        return out
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        f = self._f
+        g = f["residual"].assemble(self.basis, prev=self.basis.interpolate(x))
+        if self.rim_basis is not None:
+            g = g + f["rim_residual"].assemble(self.rim_basis, prev=self.rim_basis.interpolate(x))
+        if self.model.force:
+            g[self.centre_w] -= self.model.force
+        return g
+
+    def hessian(self, x: np.ndarray) -> sp.csr_matrix:
+        f = self._f
+        K = f["tangent"].assemble(self.basis, prev=self.basis.interpolate(x))
+        if self.rim_basis is not None:
+            K = K + f["rim_tangent"].assemble(self.rim_basis, prev=self.rim_basis.interpolate(x))
+        return K.tocsr()
+
+    def objective(self, base: np.ndarray):
+        """``fun(y, order)`` on the free dofs for :func:`dcone.newton.newton_minimize`."""
+        free = self.free
+
+        def fun(y, order=1):
+            x = base.copy()
+            x[free] = y
+            e = sum(self.energy_terms(x).values())
+            g = self.gradient(x)[free]
+            if order < 2:
+                return e, g
+            H = self.hessian(x)[free][:, free]
+            return e, g, H
+
+        return fun
+
+    def initial(self) -> np.ndarray:
+        x = np.zeros(self.N)
+        if self.model.deflection is not None:
+            x[self.centre_w] = self.model.deflection
+        return x
+
+    def deflection_at_vertices(self, x: np.ndarray) -> np.ndarray:
+        return x[self.w_nodal]
+
+    def displacement_at_vertices(self, x: np.ndarray) -> np.ndarray:
+        return x[self.u_nodal].T
+
+
+def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=100,
+                callback=None, eig_check=False, backend="auto"):
+    """Minimise the plate energy from ``x0`` (default: flat, centre at its deflection).
+
+    Returns
+    -------
+    OptimizeResult
+        ``x`` (all dofs), ``plate`` (:class:`FvKPlate`), ``energy`` dict,
+        ``centre_deflection``, ``reaction`` (d E / d w(0) in deflection mode),
+        plus the minimiser's fields.
+    """
+    from dcone.newton import newton_minimize
+
+    plate = FvKPlate(mesh, model)
+    x = plate.initial() if x0 is None else np.array(x0, dtype=float)
+    fun = plate.objective(x)
+    if gtol is None:
+        # relative to the loads and to the start's out-of-balance force
+        scale = max(abs(model.force or 0.0),
+                    abs(model.pressure) * np.ptp(mesh.points[:, 0]) ** 2,
+                    float(np.max(np.abs(fun(x[plate.free], 1)[1]), initial=0.0)), 1e-300)
+        gtol = 1e-10 * scale
+    res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
+                          eig_check=eig_check, callback=callback, backend=backend,
+                          max_chord=0)
+    x[plate.free] = res.x
+    res.x = x
+    res.plate = plate
+    res.energy = plate.energy_terms(x)
+    res.energy["total"] = float(sum(res.energy.values()))
+    res.centre_deflection = float(x[plate.centre_w])
+    res.reaction = float(plate.gradient(x)[plate.centre_w] + (model.force or 0.0))
+    return res

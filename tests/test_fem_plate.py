@@ -1,0 +1,81 @@
+"""FvK plate (P2 + Morley) verification: linear limit against closed forms with the
+observed order, the in-plane patch test, and the rim penalty."""
+
+import numpy as np
+import pytest
+
+from fem.mesh import sheet_mesh
+from fem.plate import PlateModel, solve_plate
+
+R, D, NU = 1.0, 1.0, 0.3
+CLOSED = {
+    # centre deflection of a circular plate (Timoshenko & Woinowsky-Krieger)
+    ("force", "clamped"): R**2 / (16 * np.pi * D),
+    ("force", "simply_supported"): R**2 * (3 + NU) / (16 * np.pi * D * (1 + NU)),
+    ("pressure", "clamped"): R**4 / (64 * D),
+    ("pressure", "simply_supported"): R**4 * (5 + NU) / (64 * D * (1 + NU)),
+}
+
+
+@pytest.fixture(scope="module")
+def meshes():
+    return {h: sheet_mesh("disk", R, None, h, core_size=h / 4) for h in (0.2, 0.1, 0.05)}
+
+
+@pytest.mark.parametrize(("load", "edge"), list(CLOSED))
+def test_linear_plate_converges_to_the_closed_form(meshes, load, edge):
+    errors = []
+    for mesh in meshes.values():
+        model = PlateModel(young_2d=1e-6, poisson=NU, bending=D, edge_bending=edge,
+                           edge_inplane="immovable",
+                           force=1.0 if load == "force" else None,
+                           pressure=1.0 if load == "pressure" else 0.0)
+        res = solve_plate(mesh, model)
+        assert res.success, res.message
+        errors.append(abs(res.centre_deflection / CLOSED[(load, edge)] - 1))
+    assert errors[-1] < 0.01  # <= 1 % on the finest test mesh (measured 0.2-0.9 %)
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(orders > 1.7), orders  # observed ~1.9-2.0 (mesh size halves)
+
+
+def test_patch_test_uniform_stretch_is_exact():
+    mesh = sheet_mesh("disk", R, None, 0.3)
+    model = PlateModel(young_2d=2.0, poisson=NU, bending=D, edge_bending="clamped",
+                       edge_inplane="immovable")
+    from fem.plate import FvKPlate
+
+    plate = FvKPlate(mesh, model)
+    # impose u = e x on the edge: the exact solution is u = e x everywhere
+    e = 1e-3
+    x = np.zeros(plate.N)
+    loc = plate.basis.doflocs
+    xs = plate.basis.nodal_dofs[0], plate.basis.facet_dofs[0]
+    ys = plate.basis.nodal_dofs[1], plate.basis.facet_dofs[1]
+    for d in xs:
+        x[d] = e * loc[0, d]
+    for d in ys:
+        x[d] = 0.0
+    free = plate.free
+    fun = plate.objective(x)
+    _, g = fun(x[free], 1)
+    # the affine field is an equilibrium: zero residual on every free dof
+    assert np.abs(g).max() < 1e-12
+    energy = plate.energy_terms(x)["stretch"]
+    p = mesh.points[mesh.triangles]
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = 0.5 * np.sum(np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]))
+    c = 2.0 / (1 - NU**2)
+    assert energy == pytest.approx(0.5 * c * e**2 * area, rel=1e-12)
+
+
+def test_rim_penalty_is_unilateral():
+    mesh = sheet_mesh("disk", R, 0.6, 0.1)
+    base = dict(young_2d=1e-6, poisson=NU, bending=D, edge_bending="free",
+                edge_inplane="immovable", rim_radius=0.6, rim_stiffness=1e6)
+    # pushed up at the centre against a rim above: the rim holds the sheet down
+    up = solve_plate(mesh, PlateModel(**base, deflection=0.01))
+    w_rim = up.x[up.plate.w_nodal[np.unique(mesh.rim_edges)]]
+    assert up.success and w_rim.max() < 1e-6 and up.reaction > 0
+    # pushed down: the sheet leaves the rim, no rim force, no energy
+    down = solve_plate(mesh, PlateModel(**base, deflection=-0.01))
+    assert down.energy["rim"] == 0.0
