@@ -124,6 +124,12 @@ class FvKPlate:
         self.fixed = self._fixed_dofs()
         self.free = np.setdiff1d(np.arange(self.N), self.fixed)
         self._forms()
+        from fem.assembly import FvKAssembler
+
+        mask = np.zeros(self.N, dtype=bool)
+        mask[self.free] = True
+        self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
+                                 model.kappa_g, model.pressure, mask)
 
     def _fixed_dofs(self):
         b = self.basis
@@ -221,11 +227,8 @@ class FvKPlate:
     def energy_terms(self, x: np.ndarray) -> dict:
         """``stretch``, ``bend``, ``rim``, ``push`` (and ``pressure``) energies of state x."""
         f = self._f
-        ip = self.basis.interpolate(x)
-        out = dict(stretch=float(f["stretch"].assemble(self.basis, prev=ip)),
-                   bend=float(f["bend"].assemble(self.basis, prev=ip)))
-        out["pressure"] = float(f["load"].assemble(self.basis, prev=ip)) if self.model.pressure \
-            else 0.0
+        stretch, bend, load = self.fast.energy(x)
+        out = dict(stretch=stretch, bend=bend, pressure=load)
         out["rim"] = float(f["rim_energy"].assemble(self.rim_basis,
                                                     prev=self.rim_basis.interpolate(x))) \
             if self.rim_basis is not None else 0.0
@@ -234,7 +237,7 @@ class FvKPlate:
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
         f = self._f
-        g = f["residual"].assemble(self.basis, prev=self.basis.interpolate(x))
+        g = self.fast.gradient(x)
         if self.rim_basis is not None:
             g = g + f["rim_residual"].assemble(self.rim_basis, prev=self.rim_basis.interpolate(x))
         if self.model.force:
@@ -242,11 +245,26 @@ class FvKPlate:
         return g
 
     def hessian(self, x: np.ndarray) -> sp.csr_matrix:
-        f = self._f
-        K = f["tangent"].assemble(self.basis, prev=self.basis.interpolate(x))
+        """Tangent on the free dofs."""
+        K = self.fast.hessian(x)
         if self.rim_basis is not None:
-            K = K + f["rim_tangent"].assemble(self.rim_basis, prev=self.rim_basis.interpolate(x))
-        return K.tocsr()
+            Kr = self._f["rim_tangent"].assemble(self.rim_basis,
+                                                 prev=self.rim_basis.interpolate(x)).tocsr()
+            K = K + Kr[self.free][:, self.free]
+        return K
+
+    def reference_forms(self, x: np.ndarray):
+        """(stretch, bend), gradient and full tangent from the plain scikit-fem forms.
+
+        Slow; kept as the independent check of :mod:`fem.assembly` in the tests.
+        """
+        f = self._f
+        ip = self.basis.interpolate(x)
+        e = (float(f["stretch"].assemble(self.basis, prev=ip)),
+             float(f["bend"].assemble(self.basis, prev=ip)))
+        g = f["residual"].assemble(self.basis, prev=ip)
+        K = f["tangent"].assemble(self.basis, prev=ip).tocsr()
+        return e, g, K
 
     def objective(self, base: np.ndarray):
         """``fun(y, order)`` on the free dofs for :func:`dcone.newton.newton_minimize`."""
@@ -259,8 +277,7 @@ class FvKPlate:
             g = self.gradient(x)[free]
             if order < 2:
                 return e, g
-            H = self.hessian(x)[free][:, free]
-            return e, g, H
+            return e, g, self.hessian(x)
 
         return fun
 

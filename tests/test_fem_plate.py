@@ -79,3 +79,28 @@ def test_rim_penalty_is_unilateral():
     # pushed down: the sheet leaves the rim, no rim force, no energy
     down = solve_plate(mesh, PlateModel(**base, deflection=-0.01))
     assert down.energy["rim"] == 0.0
+
+
+def test_vectorised_assembly_equals_the_scikit_fem_forms():
+    from fem.plate import FvKPlate
+
+    mesh = sheet_mesh("disk", R, 0.6, 0.15)
+    model = PlateModel(young_2d=3.0, poisson=NU, bending=0.01, gaussian=-0.02,
+                       edge_bending="free", edge_inplane="free", pressure=0.7)
+    plate = FvKPlate(mesh, model)
+    x = 0.05 * np.random.default_rng(0).standard_normal(plate.N)
+    (es, eb), g, K = plate.reference_forms(x)
+    s, b, _ = plate.fast.energy(x)
+    assert s == pytest.approx(es, rel=1e-12) and b == pytest.approx(eb, rel=1e-12)
+    assert np.abs(plate.fast.gradient(x) - g).max() <= 1e-13 * np.abs(g).max()
+    Kf = K[plate.free][:, plate.free]
+    assert abs(plate.fast.hessian(x) - Kf).max() <= 1e-13 * abs(Kf).max()
+    # and the gradient is the derivative of the energy
+    d = np.random.default_rng(1).standard_normal(plate.N)
+    t = 1e-6
+
+    def energy(y):
+        return sum(plate.fast.energy(y))
+
+    fd = (energy(x + t * d) - energy(x - t * d)) / (2 * t)
+    assert fd == pytest.approx(plate.fast.gradient(x) @ d, rel=1e-7)
