@@ -108,7 +108,8 @@ class FvKAssembler:
         nl = len(self.order)
         ne = dx.shape[0]
         # d eps / d w_j = sym(grad W x grad phi_j)
-        A = 0.5 * (gW[None, :, None] * self.GW[:, None, :] + gW[None, None, :] * self.GW[:, :, None])
+        A = 0.5 * (gW[None, :, None] * self.GW[:, None, :]
+                   + gW[None, None, :] * self.GW[:, :, None])
         M = np.einsum("iabeq,beq->iaeq", self.S_GU, gW)
         K_uw = np.einsum("iaeq,jaeq,eq->ije", M, self.GW, dx, optimize=True)
         CA = self._stress(A)

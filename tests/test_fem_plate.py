@@ -1,11 +1,16 @@
 """FvK plate (P2 + Morley) verification: linear limit against closed forms with the
 observed order, the in-plane patch test, and the rim penalty."""
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from fem.mesh import sheet_mesh
 from fem.plate import PlateModel, solve_plate
+
+sys.path.insert(0, str(Path(__file__).parent))
 
 R, D, NU = 1.0, 1.0, 0.3
 CLOSED = {
@@ -104,3 +109,43 @@ def test_vectorised_assembly_equals_the_scikit_fem_forms():
 
     fd = (energy(x + t * d) - energy(x - t * d)) / (2 * t)
     assert fd == pytest.approx(plate.fast.gradient(x) @ d, rel=1e-7)
+
+
+# large deflection: clamped, in-plane immovable plate, h/R = 0.01, against the
+# independent axisymmetric FvK solution (tests/fvk_axisymmetric.py, solve_bvp)
+H_PLATE = 0.01
+Y_PLATE = 12 * (1 - NU**2) * D / H_PLATE**2
+
+
+def _large_deflection_errors(mesh_sizes, load, value):
+    from fvk_axisymmetric import centre_deflection
+
+    ref = centre_deflection(R, D, Y_PLATE, NU, **{load: value})
+    errors = []
+    for hs in mesh_sizes:
+        mesh = sheet_mesh("disk", R, None, hs, core_size=hs / 4)
+        model = PlateModel(young_2d=Y_PLATE, poisson=NU, bending=D, edge_bending="clamped",
+                           edge_inplane="immovable",
+                           pressure=value if load == "q" else 0.0,
+                           force=value if load == "F" else None)
+        res = solve_plate(mesh, model)
+        assert res.success, res.message
+        errors.append(abs(res.centre_deflection / ref - 1))
+    return ref / H_PLATE, errors
+
+
+@pytest.mark.parametrize(("load", "value"), [("q", 0.4), ("q", 1.0), ("q", 3.0), ("F", 1.0)])
+def test_large_deflection_against_axisymmetric_reference(load, value):
+    w0h, errors = _large_deflection_errors([0.05, 0.03], load, value)
+    assert 0.5 <= w0h <= 2.0  # nonlinear: w0/h from 0.54 to 1.72
+    assert errors[-1] < 0.005  # measured 0.24-0.38 %
+    order = np.log(errors[0] / errors[1]) / np.log(0.05 / 0.03)
+    assert order > 1.7  # observed 1.9-2.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("load", "value"), [("F", 0.4), ("F", 3.0), ("q", 3.5)])
+def test_large_deflection_fine_mesh(load, value):
+    w0h, errors = _large_deflection_errors([0.02], load, value)
+    assert 0.5 <= w0h <= 2.2
+    assert errors[-1] < 0.005

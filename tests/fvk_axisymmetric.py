@@ -1,0 +1,43 @@
+"""Independent axisymmetric Föppl–von Kármán reference (scipy solve_bvp).
+
+Clamped, in-plane immovable circular plate of radius R under a uniform pressure
+q or a central point force F. Unknowns w, phi = w', phi', u, u' on
+[r0, R] (r0 -> 0); N_r = C (u' + phi^2/2 + nu u/r), N_t = C (u/r + nu (u' + phi^2/2)),
+C = Y / (1 - nu^2):
+
+    D (phi'' + phi'/r - phi/r^2) = N_r phi + F(r) / (2 pi r),  F(r) = q pi r^2 + F
+    (r N_r)' = N_t
+
+with phi = u = 0 at both ends and w(R) = 0.
+"""
+
+import numpy as np
+from scipy.integrate import solve_bvp
+
+
+def centre_deflection(R, D, Y, nu, q=0.0, F=0.0, r0=1e-4, tol=1e-8):
+    C = Y / (1 - nu**2)
+
+    def rhs(r, s):
+        w, p, dp, u, du = s
+        Nr = C * (du + 0.5 * p**2 + nu * u / r)
+        load = (q * np.pi * r**2 + F) / (2 * np.pi * r)
+        ddp = -dp / r + p / r**2 + (Nr * p + load) / D
+        ddu = -p * dp - nu * (du / r - u / r**2) - (1 - nu) * (du + 0.5 * p**2 - u / r) / r
+        return np.vstack([p, dp, ddp, du, ddu])
+
+    def bc(a, b):
+        return np.array([a[1], a[3], b[1], b[3], b[0]])
+
+    r = np.geomspace(r0, R, 400)
+    # linear clamped solution as the start
+    w_lin = (q * (R**2 - r**2) ** 2 / (64 * D)
+             + F * (R**2 - r**2 + 2 * r**2 * np.log(r / R)) / (16 * np.pi * D))
+    s0 = np.zeros((5, len(r)))
+    s0[0] = w_lin
+    s0[1] = np.gradient(w_lin, r)
+    s0[2] = np.gradient(s0[1], r)
+    sol = solve_bvp(rhs, bc, r, s0, tol=tol, max_nodes=200000)
+    if not sol.success:
+        raise RuntimeError(sol.message)
+    return float(sol.sol(r0)[0])
