@@ -50,6 +50,11 @@ class PlateModel:
     rim_height : float
     rim_stiffness : float
         Penalty stiffness per unit length of rim.
+    element : {"p3-morley", "p2-morley"}
+        In-plane Lagrange degree with Morley for w. P3 is free of membrane
+        locking for inextensible modes (P2 locks: tests/test_fem_plate.py).
+    fix_deflection : bool
+        Hold every w dof at its start value (in-plane problem only; for tests).
     """
 
     young_2d: float
@@ -64,6 +69,8 @@ class PlateModel:
     rim_radius: float | None = None
     rim_height: float = 0.0
     rim_stiffness: float = 0.0
+    element: str = "p3-morley"
+    fix_deflection: bool = False
     extra: dict = field(default_factory=dict)
 
     @property
@@ -88,19 +95,28 @@ class FvKPlate:
     ----------
     mesh : SheetMesh
     model : PlateModel
-    intorder : int
-        Quadrature order (4 integrates the FvK energy exactly for P2/Morley).
+    intorder : int, optional
+        Quadrature order; default exact for the energy (4 for P2/Morley, 6 for P3).
     """
 
-    def __init__(self, mesh: SheetMesh, model: PlateModel, intorder: int = 4):
+    def __init__(self, mesh: SheetMesh, model: PlateModel, intorder: int | None = None):
         from skfem import (
             Basis,
             ElementTriMorley,
             ElementTriP2,
+            ElementTriP3,
             ElementVector,
             FacetBasis,
             MeshTri,
         )
+
+        lagrange = {"p2-morley": ElementTriP2, "p3-morley": ElementTriP3}
+        if model.element not in lagrange:
+            raise ValueError(f"fem.element must be one of {sorted(lagrange)}, got "
+                             f"{model.element!r}")
+        Lag = lagrange[model.element]
+        if intorder is None:  # exact for the FvK energy: 4 with P2, 6 with P3
+            intorder = 4 if model.element == "p2-morley" else 6
 
         self.mesh = mesh
         self.model = model
@@ -108,18 +124,19 @@ class FvKPlate:
                     np.asarray(mesh.triangles, dtype=np.int64).T.copy())
         self.skmesh = m
         # a fresh element per mesh: Morley caches its basis on the instance
-        elem = ElementVector(ElementTriP2()) * ElementTriMorley()
+        elem = ElementVector(Lag()) * ElementTriMorley()
         self.basis = Basis(m, elem, intorder=intorder)
         self.N = self.basis.N
         self.w_nodal = self.basis.nodal_dofs[2]
         self.u_nodal = self.basis.nodal_dofs[:2]
+        self.w_dofs = np.asarray(self.basis.split_indices()[1])
         self.centre = int(mesh.centre)
         self.centre_w = int(self.w_nodal[self.centre])
         self.rim_basis = None
         if model.rim_radius is not None and len(mesh.rim_edges) and model.rim_stiffness > 0:
             key = {tuple(sorted(e)): i for i, e in enumerate(m.facets.T)}
             facets = np.array([key[tuple(sorted(e))] for e in mesh.rim_edges])
-            self.rim_basis = FacetBasis(m, ElementVector(ElementTriP2()) * ElementTriMorley(),
+            self.rim_basis = FacetBasis(m, ElementVector(Lag()) * ElementTriMorley(),
                                         facets=facets, intorder=intorder)
         self.fixed = self._fixed_dofs()
         self.free = np.setdiff1d(np.arange(self.N), self.fixed)
@@ -153,6 +170,8 @@ class FvKPlate:
                 f"{md.edge_bending!r}")
         if md.deflection is not None:
             fixed.append([self.centre_w])
+        if md.fix_deflection:
+            fixed.append(self.w_dofs)
         return np.unique(np.concatenate([np.ravel(f) for f in fixed]).astype(np.int64))
 
     def _forms(self):

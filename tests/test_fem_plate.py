@@ -50,16 +50,12 @@ def test_patch_test_uniform_stretch_is_exact():
     from fem.plate import FvKPlate
 
     plate = FvKPlate(mesh, model)
-    # impose u = e x on the edge: the exact solution is u = e x everywhere
+    # u = e x (an affine field, exactly in the space): an equilibrium for the
+    # immovable edge holding it, so the residual vanishes on every free dof
     e = 1e-3
     x = np.zeros(plate.N)
-    loc = plate.basis.doflocs
-    xs = plate.basis.nodal_dofs[0], plate.basis.facet_dofs[0]
-    ys = plate.basis.nodal_dofs[1], plate.basis.facet_dofs[1]
-    for d in xs:
-        x[d] = e * loc[0, d]
-    for d in ys:
-        x[d] = 0.0
+    x[plate.basis.split_indices()[0]] = plate.basis.split_bases()[0].project(
+        lambda p: np.array([e * p[0], 0 * p[1]]))
     free = plate.free
     fun = plate.objective(x)
     _, g = fun(x[free], 1)
@@ -149,3 +145,29 @@ def test_large_deflection_fine_mesh(load, value):
     w0h, errors = _large_deflection_errors([0.02], load, value)
     assert 0.5 <= w0h <= 2.2
     assert errors[-1] < 0.005
+
+
+def _inextensible_fraction(element, mesh_size, h=1e-4):
+    """Membrane share of the energy when w is held at the cylinder x^2/2 (an
+    inextensible mode: u_x = -x^3/6 makes eps = 0) and u relaxes, h/R = 1e-4."""
+    from fem.plate import FvKPlate
+
+    mesh = sheet_mesh("disk", R, None, mesh_size)
+    model = PlateModel(young_2d=12 * (1 - NU**2) * D / h**2, poisson=NU, bending=D,
+                       edge_bending="free", edge_inplane="free", element=element,
+                       fix_deflection=True)
+    plate = FvKPlate(mesh, model)
+    x0 = np.zeros(plate.N)
+    x0[plate.w_dofs] = plate.basis.split_bases()[1].project(lambda x: 0.05 * x[0] ** 2 / 2)
+    res = solve_plate(mesh, model, x0=x0)
+    assert res.success, res.message
+    e = res.energy
+    return e["stretch"] / (e["stretch"] + e["bend"])
+
+
+def test_no_membrane_locking_with_p3_and_the_p2_baseline_locks():
+    # measured: P3 ~1e-15 on every mesh; P2 0.72, 0.14, 0.010 at sizes 0.2, 0.1, 0.05
+    p3 = [_inextensible_fraction("p3-morley", s) for s in (0.2, 0.1)]
+    assert max(p3) < 1e-10
+    p2 = [_inextensible_fraction("p2-morley", s) for s in (0.2, 0.1)]
+    assert p2[0] > 0.5 and p2[1] < p2[0] / 3  # locks, and only refinement cures it
