@@ -92,12 +92,16 @@ def run(
     except RunDirectoryExists as exc:
         _fail(str(exc))
     status = "converged" if result["converged"] else "NOT converged"
-    typer.echo(
-        f"{scene.model}: {status} in {result['iterations']} iterations, "
-        f"{result['wall_seconds']:.1f} s, |F|inf = {result['force_norm_inf']:.2e}, "
-        f"epsilon = {result['epsilon']:.4f}, lifted regions = {result['lifted_regions']}, "
-        f"aperture = {result['aperture_deg']:.1f} deg -> {out}"
-    )
+    parts = [f"{scene.model}: {status} in {result['iterations']} iterations",
+             f"{result['wall_seconds']:.1f} s", f"|F|inf = {result['force_norm_inf']:.2e}"]
+    if "epsilon" in result:
+        parts.append(f"epsilon = {result['epsilon']:.4f}")
+    if "centre_deflection" in result:
+        parts.append(f"w(0) = {result['centre_deflection']:.6g}")
+    if "lifted_regions" in result:
+        parts.append(f"lifted regions = {result['lifted_regions']}, "
+                     f"aperture = {result['aperture_deg']:.1f} deg")
+    typer.echo(", ".join(parts) + f" -> {out}")
     raise typer.Exit(EXIT_OK if result["converged"] else EXIT_NOT_CONVERGED)
 
 

@@ -42,18 +42,41 @@ class _Strict(BaseModel):
 
 
 class Sheet(_Strict):
-    shape: Literal["hexagon"] = "hexagon"
-    size: int = Field(60, ge=2, le=400, description="hexagon side R_p (a)")
+    shape: Literal["hexagon", "disk"] = "hexagon"
+    size: float = Field(60, gt=0, le=400, description="hexagon side R_p or disk radius (a)")
     thickness: float = Field(0.102, gt=0, description="thickness h (a)")
     spacing: float = Field(1.0, gt=0, description="lattice spacing a")
 
 
 class Material(_Strict):
     spring: float = Field(1.0, gt=0, description="spring constant k")
+    young: float | None = Field(None, gt=0, description="3D Young modulus Y (fem); "
+                                "None: the lattice-equivalent plate")
+    poisson: float | None = Field(None, gt=-1, lt=0.5, description="Poisson ratio (fem)")
+    gaussian_modulus: float | Literal["continuum", "lattice"] = "continuum"
+
+
+class Edge(_Strict):
+    bending: Literal["free", "clamped", "simply_supported"] = "free"
+    inplane: Literal["free", "immovable"] = "free"
+
+
+class Load(_Strict):
+    pressure: float = 0.0
+
+
+class Fem(_Strict):
+    mesh_size: float = Field(3.0, gt=0, description="element size away from rim and core")
+    rim_size: float | None = Field(None, gt=0)
+    core_size: float | None = Field(None, gt=0)
+    element: Literal["p3-morley", "p2-morley"] = "p3-morley"
+    maxiter: int = Field(200, ge=1)
 
 
 class Rim(_Strict):
+    enabled: bool = True
     radius: float = Field(38.0, gt=0, description="rim radius R (a)")
+    stiffness: float | Literal["auto"] = Field("auto", description="fem contact penalty")
     strength: float | Literal["auto"] = Field("auto", description="C_p, or auto")
     distance: float = Field(1.0, gt=0, le=5, description="target vertex-rim distance (a)")
 
@@ -82,7 +105,7 @@ class Start(_Strict):
 
 
 class Scene(_Strict):
-    model: Literal["lattice"] = "lattice"
+    model: Literal["lattice", "fem"] = "lattice"
     seed: int = Field(0, ge=0)
     sheet: Sheet = Sheet()
     material: Material = Material()
@@ -90,12 +113,51 @@ class Scene(_Strict):
     push: Push = Push()
     solver: Solver = Solver()
     start: Start = Start()
+    edge: Edge = Edge()
+    load: Load = Load()
+    fem: Fem = Fem()
 
     @model_validator(mode="after")
     def _physics(self):
         d, f = self.push.deflection, self.push.force
-        if (d is None) == (f is None):
-            raise ValueError("push: give exactly one of push.deflection or push.force")
+        if self.model == "lattice" or self.rim.enabled or not self.load.pressure:
+            if (d is None) == (f is None):
+                raise ValueError("push: give exactly one of push.deflection or push.force")
+        elif d is not None and f is not None:
+            raise ValueError("push: give at most one of push.deflection or push.force")
+        if self.model == "lattice":
+            self._lattice_only()
+        else:
+            self._fem_only()
+        return self
+
+    def _fem_only(self):
+        if self.sheet.shape == "disk":
+            inscribed = self.sheet.size
+        else:
+            inscribed = self.sheet.size * math.sqrt(3) / 2
+        if self.rim.enabled and not self.rim.radius < inscribed:
+            raise ValueError(f"rim.radius = {self.rim.radius!r} must lie inside the sheet "
+                             f"(below {inscribed:.4g})")
+        if self.fem.mesh_size > self.sheet.size / 2:
+            raise ValueError(f"fem.mesh_size = {self.fem.mesh_size!r} is too coarse for "
+                             f"sheet.size = {self.sheet.size!r} (at most half of it)")
+        d = self.push.deflection
+        if d is not None and not 0 < d <= 0.25 and self.rim.enabled:
+            raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25]")
+
+    def _lattice_only(self):
+        d, f = self.push.deflection, self.push.force
+        if self.sheet.shape != "hexagon":
+            raise ValueError(f"sheet.shape = {self.sheet.shape!r}: the lattice is a hexagon")
+        if self.sheet.size != int(self.sheet.size) or self.sheet.size < 2:
+            raise ValueError(f"sheet.size = {self.sheet.size!r}: the lattice's hexagon side "
+                             "is a whole number of spacings, at least 2")
+        if not self.rim.enabled:
+            raise ValueError("rim.enabled = false: the lattice d-cone always has its rim")
+        if self.material.young is not None or self.material.poisson is not None:
+            raise ValueError("material.young / material.poisson are fem keys; the lattice's "
+                             "moduli follow from material.spring and sheet.thickness")
         if d is not None and not 0 < d <= 0.25:
             raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25] (lattice validity)")
         if f is not None and not f > 0:
@@ -115,7 +177,6 @@ class Scene(_Strict):
             )
         if self.rim.radius < 3 * a:
             raise ValueError(f"rim.radius = {self.rim.radius!r} must be at least 3 a")
-        return self
 
 
 def _format_error(exc: ValidationError) -> str:

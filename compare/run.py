@@ -22,7 +22,7 @@ def run_lattice(scene: Scene, callback=None):
     import lattice
     from lattice.dcone import continuum_moduli, solve_dcone
 
-    lat = lattice.hexagon(scene.sheet.size, scene.sheet.spacing)
+    lat = lattice.hexagon(int(scene.sheet.size), scene.sheet.spacing)
     cp = None if scene.rim.strength == "auto" else float(scene.rim.strength)
     sol = solve_dcone(
         lat,
@@ -97,10 +97,146 @@ def run_lattice(scene: Scene, callback=None):
     return result, surface
 
 
+def plate_material(scene: Scene) -> dict:
+    """Plate moduli of a scene: the lattice-equivalent plate unless material.young is set.
+
+    Lattice-equivalent (NOTES.md): Y2D = 2k/sqrt3, nu = 1/3, D = sqrt3 J/2 with
+    J = k h^2/8. Otherwise Y2D = Y h, D = Y h^3 / (12 (1 - nu^2)). The Gaussian
+    modulus is -(1 - nu) D ("continuum"), -4 D/3 ("lattice") or the number given.
+    """
+    h = scene.sheet.thickness
+    k = scene.material.spring
+    if scene.material.young is None:
+        nu = 1.0 / 3.0 if scene.material.poisson is None else scene.material.poisson
+        y2d = 2 * k / np.sqrt(3.0)
+        D = np.sqrt(3.0) * (k * h * h / 8) / 2
+    else:
+        nu = 1.0 / 3.0 if scene.material.poisson is None else scene.material.poisson
+        y2d = scene.material.young * h
+        D = scene.material.young * h**3 / (12 * (1 - nu**2))
+    g = scene.material.gaussian_modulus
+    kg = -(1 - nu) * D if g == "continuum" else (-4.0 * D / 3.0 if g == "lattice" else float(g))
+    return dict(young_2d=float(y2d), poisson=float(nu), bending=float(D), gaussian=float(kg))
+
+
+def run_fem(scene: Scene, callback=None):
+    """Solve the scene on the FvK plate (gmsh mesh, P3/P2 x Morley).
+
+    Returns the result contract and the deformed P1 surface (x + u, y + v, w) at
+    the mesh vertices.
+    """
+    from fem.mesh import sheet_mesh
+    from fem.plate import PlateModel, solve_plate
+
+    mat = plate_material(scene)
+    R = scene.rim.radius if scene.rim.enabled else None
+    fs = scene.fem
+    mesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, fs.mesh_size,
+                      fs.rim_size, fs.core_size)
+    rim_len = fs.rim_size or fs.mesh_size / 3
+    k_rim = 0.0
+    if R is not None:
+        # penalty rule: 1e4 x the bending stiffness of one rim element, D / l^3
+        k_rim = 1e4 * mat["bending"] / rim_len**3 if scene.rim.stiffness == "auto" \
+            else float(scene.rim.stiffness)
+    eps = scene.push.deflection
+    model = PlateModel(
+        **mat, edge_bending=scene.edge.bending, edge_inplane=scene.edge.inplane,
+        pressure=scene.load.pressure, force=scene.push.force,
+        deflection=None if eps is None else (eps * R if R is not None else eps),
+        rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
+    x0 = None
+    if R is not None and eps is not None:
+        x0 = _fem_developable_start(mesh, model, scene)
+    res = solve_plate(mesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
+                      eig_check=R is not None, gtol=None, backend=scene.solver.backend)
+    plate = res.plate
+    w = plate.deflection_at_vertices(res.x)
+    u = plate.displacement_at_vertices(res.x)
+    ref = np.column_stack([mesh.points, np.zeros(len(mesh.points))])
+    pts = np.column_stack([mesh.points + u, w])
+    result = dict(
+        model="fem",
+        converged=bool(res.success),
+        message=str(res.message),
+        iterations=int(res.nit),
+        function_evaluations=int(res.nfev),
+        hessian_evaluations=int(res.nhev),
+        force_norm_inf=float(res.gradient_norm),
+        energy=dict(stretch=res.energy["stretch"], bend=res.energy["bend"],
+                    rim=res.energy["rim"], push=res.energy["push"] + res.energy["pressure"],
+                    total=res.energy["total"]),
+        centre_deflection=res.centre_deflection,
+        push_force=res.reaction if scene.push.force is None else float(scene.push.force),
+        hessian_lowest_eigenvalues=res.lowest_eigenvalues,
+        parameters=dict(**mat, h=scene.sheet.thickness, R=R, size=scene.sheet.size,
+                        shape=scene.sheet.shape, mesh_size=fs.mesh_size, element=fs.element,
+                        rim_stiffness=k_rim, edge_bending=scene.edge.bending,
+                        edge_inplane=scene.edge.inplane, pressure=scene.load.pressure,
+                        F=scene.push.force, epsilon=eps, dofs=int(plate.N),
+                        seed=scene.seed, method="newton", gtol=None),
+        counts=dict(vertices=len(mesh.points), triangles=len(mesh.triangles),
+                    dofs=int(plate.N)),
+    )
+    point_data = {}
+    if R is not None and eps is not None:
+        z_contact = 0.0
+        result["epsilon"] = float((res.centre_deflection - z_contact) / R)
+        meas = dcone_measures(ref, pts, mesh.triangles, R, result["epsilon"])
+        result.update(profile_slope_OP=meas["profile_slope_OP"],
+                      lifted_regions=meas["lifted_regions"], aperture_deg=meas["aperture_deg"],
+                      buckled_axis_deg=meas["buckled_axis_deg"], takeoff_deg=meas["takeoff_deg"],
+                      curvature=meas["curvature"])
+        point_data = dict(deficit=meas["fields"]["deficit"], K=meas["fields"]["K"])
+    point_data["K_hessian"] = _vertex_hessian_K(plate, res.x, mesh)
+    surface = dict(points=pts, triangles=mesh.triangles, reference=ref, point_data=point_data)
+    return result, surface
+
+
+def _fem_developable_start(mesh, model, scene):
+    """The lattice's developable start, projected onto the plate's spaces."""
+    from dcone.geometry import developable_cone
+    from fem.plate import FvKPlate
+
+    plate = FvKPlate(mesh, model)
+    R = model.rim_radius
+    eps = scene.push.deflection
+    args = (R, eps, 0.0, scene.start.fold_angle, scene.start.half_width)
+
+    def disp(p):
+        x, y, _ = developable_cone(p[0], p[1], *args)
+        return np.array([x - p[0], y - p[1]])
+
+    def height(p):
+        return developable_cone(p[0], p[1], *args)[2]
+
+    bu, bw = plate.basis.split_bases()
+    x0 = np.zeros(plate.N)
+    iu, iw = plate.basis.split_indices()
+    x0[iu] = bu.project(disp)
+    x0[iw] = bw.project(height)
+    x0[plate.centre_w] = model.deflection
+    return x0
+
+
+def _vertex_hessian_K(plate, x, mesh):
+    """det(grad grad w) of the Morley field (piecewise constant), averaged to vertices."""
+    bw = plate.basis.split_bases()[1]
+    iw = plate.basis.split_indices()[1]
+    hess = bw.interpolate(x[iw]).hess  # (2, 2, E, Q)
+    det = (hess[0, 0] * hess[1, 1] - hess[0, 1] * hess[1, 0]).mean(axis=1)
+    tri = mesh.triangles
+    num = np.bincount(tri.ravel(), np.repeat(det, 3), minlength=len(mesh.points))
+    cnt = np.bincount(tri.ravel(), minlength=len(mesh.points))
+    return num / np.maximum(cnt, 1)
+
+
 def run_scene(scene: Scene, callback=None):
     """Dispatch on ``scene.model``."""
     if scene.model == "lattice":
         return run_lattice(scene, callback)
+    if scene.model == "fem":
+        return run_fem(scene, callback)
     raise ValueError(f"model = {scene.model!r} is not available")
 
 

@@ -41,7 +41,7 @@ class FvKAssembler:
         self.dx = basis.dx  # (E, Q)
         self.dofs = basis.element_dofs  # (L, E)
         L = self.dofs.shape[0]
-        is_w = np.array([np.abs(basis.basis[i][1].value).max() > 0
+        is_w = np.array([np.abs(np.asarray(basis.basis[i][1])).max() > 0
                          or np.abs(basis.basis[i][1].grad).max() > 0 for i in range(L)])
         self.iu = np.flatnonzero(~is_w)
         self.iw = np.flatnonzero(is_w)
@@ -49,7 +49,7 @@ class FvKAssembler:
         self.SGU = 0.5 * (self.GU + np.swapaxes(self.GU, 1, 2))
         self.GW = np.stack([basis.basis[i][1].grad for i in self.iw])  # (6, 2, E, Q)
         self.HW = np.stack([basis.basis[i][1].hess for i in self.iw])  # (6, 2, 2, E, Q)
-        self.VW = np.stack([basis.basis[i][1].value for i in self.iw])  # (6, E, Q)
+        self.VW = np.stack([np.asarray(basis.basis[i][1]) for i in self.iw])  # (6, E, Q)
         dx = self.dx
         self.S_GU = self._stress(self.SGU)
         self.K_uu = np.einsum("iabeq,jabeq,eq->ije", self.S_GU, self.SGU, dx, optimize=True)

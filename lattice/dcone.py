@@ -23,6 +23,7 @@ import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
 from dcone.assembly import BlockAssembler
+from dcone.geometry import developable_cone
 from dcone.newton import newton_minimize
 from lattice.energy import bending_energy, push_potential, rim_potential, stretching_energy
 from lattice.mesh import Lattice
@@ -207,37 +208,10 @@ def developable_start(
     -------
     (N, 3) array
     """
-    phi0 = np.arctan(epsilon)
-    beta = float(half_width)
-    psi = np.linspace(-np.pi, np.pi, 8193)
-
-    def profile(D):
-        inside = np.abs(psi) < beta
-        c = np.where(inside, np.cos(np.pi * psi / (2 * beta)) ** 2, 0.0)
-        dc = np.where(inside, -np.pi / (2 * beta) * np.sin(np.pi * psi / beta), 0.0)
-        phi = phi0 + D * c
-        speed = np.sqrt(np.cos(phi) ** 2 + (D * dc) ** 2)
-        arc = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(psi))])
-        return phi, arc
-
-    lo, hi = 0.0, np.pi / 2 - phi0
-    for _ in range(60):  # bisection on the total arc length
-        mid = 0.5 * (lo + hi)
-        if profile(mid)[1][-1] < 2 * np.pi:
-            lo = mid
-        else:
-            hi = mid
-    phi, arc = profile(0.5 * (lo + hi))
     p = lattice.points
-    r = np.hypot(p[:, 0], p[:, 1])
-    theta = np.angle(np.exp(1j * (np.arctan2(p[:, 1], p[:, 0]) - fold_angle)))
-    psi_of = np.interp(theta + np.pi, arc * (2 * np.pi / arc[-1]), psi)
-    phi_of = np.interp(psi_of, psi, phi)
-    az = psi_of + fold_angle
     x = np.empty_like(p)
-    x[:, 0] = r * np.cos(phi_of) * np.cos(az)
-    x[:, 1] = r * np.cos(phi_of) * np.sin(az)
-    x[:, 2] = z_contact + epsilon * R - r * np.sin(phi_of)
+    x[:, 0], x[:, 1], x[:, 2] = developable_cone(p[:, 0], p[:, 1], R, epsilon, z_contact,
+                                                 fold_angle, half_width)
     rng = np.random.default_rng(seed)
     eta = noise * rng.standard_normal(len(p))
     eta[lattice.centre] = 0.0
