@@ -276,7 +276,9 @@ def load_scene(
 def validate_scene(doc: dict) -> Scene:
     if not isinstance(doc, dict):
         raise ConfigError("a scene must be a table")
-    if "push" not in doc:
+    loaded = isinstance(doc.get("load"), dict) and doc["load"].get("pressure")
+    if "push" not in doc and not loaded:
+        # the paper's deflection, unless the plate is loaded by a pressure instead
         doc = deep_merge(doc, {"push": {"deflection": PRESETS["paper"]["push"]["deflection"]}})
     try:
         return Scene.model_validate(doc)

@@ -79,7 +79,17 @@ BAD = [
     (["--set", "push.deflection=-0.1"], "push.deflection = -0.1 is outside (0, 0.25]"),
     (["--set", "sheet.colour=1"], "unknown key 'sheet.colour'"),
     (["--set", "bogus=1"], "unknown key 'bogus'"),
-    (["--set", "sheet.size=big"], "sheet.size = 'big': Input should be a valid integer"),
+    (["--set", "sheet.size=big"], "sheet.size = 'big': Input should be a valid number"),
+    (["--set", "sheet.size=20.5"], "sheet.size = 20.5: the lattice's hexagon side is a whole"),
+    (["--set", "sheet.shape=disk"], "sheet.shape = 'disk': the lattice is a hexagon"),
+    (["--set", "rim.enabled=false"], "rim.enabled = false: the lattice d-cone always has its rim"),
+    (["--set", "material.young=2.0"], "material.young / material.poisson are fem keys"),
+    (["--model", "fem", "--set", "fem.mesh_size=-1"],
+     "fem.mesh_size = -1: Input should be greater than 0"),
+    (["--model", "fem", "--set", "fem.mesh_size=15"], "fem.mesh_size = 15.0 is too coarse"),
+    (["--model", "fem", "--set", "fem.element=p1"], "fem.element = 'p1': Input should be"),
+    (["--model", "fem", "--set", "edge.bending=hinged"], "edge.bending = 'hinged': Input should"),
+    (["--model", "shell"], "model = 'shell': Input should be 'lattice' or 'fem'"),
     (["--set", "solver.method=simplex"], "solver.method = 'simplex': Input should be"),
     (["--set", "solver.gtol=0"], "solver.gtol = 0: Input should be greater than 0"),
     (["--set", "push.force=0.01", "--set", "push.deflection=0.1"],
@@ -118,3 +128,20 @@ def test_show_and_presets():
     assert doc["sheet"]["thickness"] == 0.102 and doc["push"]["deflection"] == 0.095
     res = runner.invoke(app, ["presets"])
     assert res.exit_code == 0 and "[paper]" in res.output
+
+
+def test_fem_plate_scene_through_the_cli(tmp_path):
+    # clamped, immovable disk under pressure in the linear regime: w0 = q R^4 / (64 D)
+    out = tmp_path / "plate"
+    res = runner.invoke(app, [
+        "run", "--model", "fem", "--set", "sheet.shape=disk", "--set", "sheet.size=1.0",
+        "--set", "rim.enabled=false", "--set", "edge.bending=clamped",
+        "--set", "edge.inplane=immovable", "--set", "load.pressure=1e-9",
+        "--set", "material.young=1.0", "--set", "sheet.thickness=0.01",
+        "--set", "fem.mesh_size=0.1", "--out", str(out), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    result = json.loads((out / "result.json").read_text())
+    D = 0.01**3 / (12 * (1 - 1 / 9))
+    assert result["centre_deflection"] == pytest.approx(1e-9 / (64 * D), rel=0.03)
+    mesh = meshio.read(out / "surface.vtu")
+    assert mesh.points.shape[1] == 3 and "K_hessian" in mesh.point_data
