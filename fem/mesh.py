@@ -118,29 +118,25 @@ def sheet_mesh(
                 r = np.hypot(xyz[0::3], xyz[1::3])
                 if np.allclose(r, rim_radius, rtol=1e-9, atol=1e-9):
                     rim_curves.append(tag)
-        fields = []
-        f_c = gmsh.model.mesh.field.add("Distance")
+        field = gmsh.model.mesh.field
+
+        def refine_near(key, tags, size_min):
+            # element size size_min on the entities, growing to mesh_size over `width`
+            dist = field.add("Distance")
+            field.setNumbers(dist, key, tags)
+            if key == "CurvesList":
+                field.setNumber(dist, "Sampling", 400)
+            thr = field.add("Threshold")
+            for name, val in (("InField", dist), ("SizeMin", size_min), ("SizeMax", mesh_size),
+                              ("DistMin", 0.0), ("DistMax", width)):
+                field.setNumber(thr, name, val)
+            return thr
+
         centre_pts = [t for _, t in gmsh.model.getEntities(0)
                       if np.hypot(*np.asarray(gmsh.model.getValue(0, t, []))[:2]) < 1e-12]
-        gmsh.model.mesh.field.setNumbers(f_c, "PointsList", centre_pts)
-        t_c = gmsh.model.mesh.field.add("Threshold")
-        gmsh.model.mesh.field.setNumber(t_c, "InField", f_c)
-        gmsh.model.mesh.field.setNumber(t_c, "SizeMin", core_size)
-        gmsh.model.mesh.field.setNumber(t_c, "SizeMax", mesh_size)
-        gmsh.model.mesh.field.setNumber(t_c, "DistMin", 0.0)
-        gmsh.model.mesh.field.setNumber(t_c, "DistMax", width)
-        fields.append(t_c)
+        fields = [refine_near("PointsList", centre_pts, core_size)]
         if rim_curves:
-            f_r = gmsh.model.mesh.field.add("Distance")
-            gmsh.model.mesh.field.setNumbers(f_r, "CurvesList", rim_curves)
-            gmsh.model.mesh.field.setNumber(f_r, "Sampling", 400)
-            t_r = gmsh.model.mesh.field.add("Threshold")
-            gmsh.model.mesh.field.setNumber(t_r, "InField", f_r)
-            gmsh.model.mesh.field.setNumber(t_r, "SizeMin", rim_size)
-            gmsh.model.mesh.field.setNumber(t_r, "SizeMax", mesh_size)
-            gmsh.model.mesh.field.setNumber(t_r, "DistMin", 0.0)
-            gmsh.model.mesh.field.setNumber(t_r, "DistMax", width)
-            fields.append(t_r)
+            fields.append(refine_near("CurvesList", rim_curves, rim_size))
         f_min = gmsh.model.mesh.field.add("Min")
         gmsh.model.mesh.field.setNumbers(f_min, "FieldsList", fields)
         gmsh.model.mesh.field.setAsBackgroundMesh(f_min)
