@@ -29,3 +29,25 @@ def test_fem_paper_dcone_converges_with_one_fold(fem_paper):
     on_rim = np.abs(np.hypot(ref[:, 0], ref[:, 1]) - 38.0) < 1e-9
     assert on_rim.sum() > 50
     assert pts[on_rim, 2].max() < 1e-3 * 0.102
+
+
+@pytest.mark.slow
+def test_rim_penalty_does_not_change_the_answer():
+    # the stated rule k = 1e4 D / l^3 against 10x stiffer and 10x softer: the
+    # reaction and energies agree within 0.5 % (the penetration ~ 1/k is below 1e-4 h)
+    out = {}
+    for factor in (0.1, 1.0, 10.0):
+        scene = load_scene(preset="small", model="fem", overrides=["fem.mesh_size=2.0"])
+        from compare.run import plate_material
+
+        D = plate_material(scene)["bending"]
+        k = factor * 1e4 * D / (2.0 / 3) ** 3
+        scene = load_scene(preset="small", model="fem",
+                           overrides=["fem.mesh_size=2.0", f"rim.stiffness={k}"])
+        result, _ = run_scene(scene)
+        assert result["converged"], result["message"]
+        out[factor] = result
+    for factor in (0.1, 10.0):
+        assert out[factor]["push_force"] == pytest.approx(out[1.0]["push_force"], rel=5e-3)
+        assert out[factor]["energy"]["total"] == pytest.approx(out[1.0]["energy"]["total"],
+                                                               rel=5e-3)
