@@ -14,6 +14,7 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
                   help="Spring-lattice and FvK-plate d-cones, cross-checked.")
 
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT = 0, 1, 2
+PRESET_HELP = f"one of {sorted(PRESETS)}"
 
 
 def _fail(msg: str) -> None:
@@ -48,7 +49,7 @@ class _Progress:
 @app.command()
 def run(
     config: Path | None = typer.Argument(None, help="scene TOML file"),
-    preset: str | None = typer.Option(None, "--preset", help=f"one of {sorted(PRESETS)}"),
+    preset: str | None = typer.Option(None, "--preset", help=PRESET_HELP),
     model: str | None = typer.Option(None, "--model", help="lattice"),
     set_: list[str] = typer.Option([], "--set", help="override, key=value (TOML literal)"),
     out: Path = typer.Option(..., "--out", help="run directory to write"),
@@ -133,6 +134,38 @@ def paper(
     bad = [r["h"] for r in s["series"] if not r["converged"]]
     if bad:
         typer.echo(f"not converged: h = {bad}", err=True)
+        raise typer.Exit(EXIT_NOT_CONVERGED)
+
+
+@app.command()
+def compare(
+    config: Path | None = typer.Argument(None, help="scene TOML file"),
+    preset: str | None = typer.Option(None, "--preset", help=PRESET_HELP),
+    set_: list[str] = typer.Option([], "--set", help="override, key=value (TOML literal)"),
+    out: Path = typer.Option(..., "--out", help="directory for both runs and the comparison"),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="progress bar"),
+):
+    """Run one scene on the lattice and on the FEM plate and compare every measure.
+
+    Writes OUT/lattice/, OUT/fem/ (run directories, reused when unchanged),
+    compare.json, report.md and figures.
+    """
+    from compare.comparison import run_comparison
+
+    try:
+        scene = load_scene(config, preset, set_, None)
+    except ConfigError as exc:
+        _fail(str(exc))
+    bar = _Progress(progress)
+    try:
+        cmp = run_comparison(scene, out, bar, log=lambda m: typer.echo(m, err=True))
+    finally:
+        bar.close()
+    m = cmp["measures"]
+    typer.echo(f"push force: lattice {m['push_force']['lattice']:.5g}, fem "
+               f"{m['push_force']['fem']:.5g}; slope OP: {m['profile_slope_OP']['lattice']:.4f} "
+               f"vs {m['profile_slope_OP']['fem']:.4f} -> {out}/compare.json")
+    if not all(cmp["converged"].values()):
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 

@@ -130,3 +130,40 @@ def fig5_krim(h, ratio, path, R=None):
     ax.set_ylabel(r"$|K_{\rm rim}|/K_0$")
     ax.legend()
     return _save(fig, path)
+
+
+def overlay_profiles(profiles, R, path):
+    """Radial profiles along OP of several models, overlaid: (label, rho, z)."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, rho, z in profiles:
+        ax.plot(rho, z, ".-", ms=3, label=label)
+    ax.axvline(R, color="g", lw=0.8, ls="--", label="rim")
+    ax.set_xlabel(r"$\sqrt{x^2+y^2}$ (a)")
+    ax.set_ylabel("z (a)")
+    ax.legend()
+    return _save(fig, path)
+
+
+def density_pair(items, R, path):
+    """K/K0 density maps side by side, with a zoom on the rim below each.
+
+    ``items``: list of (label, reference, triangles, K, K0).
+    """
+    n = len(items)
+    fig, axes = plt.subplots(2, n, figsize=(5 * n, 9))
+    axes = np.atleast_2d(axes).reshape(2, n)
+    lim = 3.0
+    for c, (label, ref, tri, K, k0) in enumerate(items):
+        t = Triangulation(ref[:, 0], ref[:, 1], tri)
+        for r, ax in enumerate(axes[:, c]):
+            tpc = ax.tripcolor(t, np.clip(K / k0, -lim, lim), shading="gouraud", cmap="RdBu_r",
+                               vmin=-lim, vmax=lim)
+            ax.set_aspect("equal")
+            if r == 1:
+                ax.set_xlim(-R - 8, -R + 8)
+                ax.set_ylim(-8, 8)
+                ax.set_title(f"{label}: rim zoom")
+            else:
+                ax.set_title(f"{label}: K/K0")
+        fig.colorbar(tpc, ax=axes[:, c].tolist(), shrink=0.6)
+    return _save(fig, path)

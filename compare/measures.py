@@ -199,3 +199,34 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
                     op_residual=resid, op_fit=(float(slope), float(icpt)),
                     radial_K=Kprof, radial_width=band_width),
     )
+
+
+def continuum_region_integrals(reference, triangles, K_elem, R, axis_deg, band_width=1.0):
+    """The paper's region and band integrals of an element-wise continuum K field.
+
+    ``K_elem`` (M,) is K per triangle (e.g. det grad grad w of a Morley field);
+    each triangle counts in the region of its material centroid.
+    """
+    ref = np.asarray(reference, dtype=float)
+    tri = np.asarray(triangles)
+    s = R / PAPER_R
+    kA = np.asarray(K_elem) * triangle_areas(ref, tri)
+    cen = ref[tri].mean(axis=1)
+    r, th = material_polar(cen, axis_deg)
+
+    def region(r1, r2, sector=False):
+        sel = (r >= r1) & (r < r2)
+        if sector:
+            sel &= np.abs(np.abs(th) - np.pi) <= np.pi / 6
+        return {"int_K": float(kA[sel].sum()), "int_abs_K": float(np.abs(kA[sel]).sum())}
+
+    j = np.floor(r / band_width).astype(int)
+    nb = j.max() + 1
+    ik = np.bincount(j, kA, minlength=nb)
+    ia = np.bincount(j, np.abs(kA), minlength=nb)
+    return dict(
+        sector_band=region(20 * s, 59 * s, True), core=region(0.0, 20 * s),
+        rim_region=region(20 * s, 50 * s), edge_region=region(50 * s, np.inf),
+        bands=[{"j": int(b + 1), "int_K": float(ik[b]), "int_abs_K": float(ia[b])}
+               for b in range(nb)],
+    )

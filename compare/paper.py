@@ -15,9 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from compare.config import load_scene, to_toml
-from compare.output import provenance, write_run, write_surface
-from compare.run import json_ready, run_scene
+from compare.config import load_scene
+from compare.run import json_ready, run_or_reuse
 
 # Wang & Witten (2009), Sec. III, at h = 0.102 a, R = 38 a, R_p = 60 a, epsilon = 0.095
 PUBLISHED = {
@@ -47,28 +46,7 @@ def paper_plan(quick: bool) -> dict:
 
 def _run_one(out: Path, preset: str, h: float, progress=None):
     scene = load_scene(preset=preset, overrides=[f"sheet.thickness={h}"])
-    cfg = to_toml(scene.model_dump())
-    d = out / "runs" / f"h{h:.4f}"
-    if (d / "result.json").exists() and (d / "config.toml").exists():
-        old = json.loads((d / "result.json").read_text())
-        if (d / "config.toml").read_text() == cfg and old.get("converged"):
-            import meshio
-
-            m = meshio.read(d / "surface.vtu")
-            surf = dict(points=m.points, triangles=m.cells_dict["triangle"],
-                        reference=m.point_data["reference"])
-            return old, surf
-    result, surf = run_scene(scene, progress)
-    result["provenance"] = provenance()
-    result = json_ready(result)
-
-    def writer(path, s=surf):
-        write_surface(path, s["points"], s["triangles"],
-                      {"reference": s["reference"], **s.get("point_data", {})})
-
-    write_run(d, {"config.toml": cfg, "result.json": result, "surface.vtu": writer},
-              overwrite=True)
-    return result, surf
+    return run_or_reuse(scene, out / "runs" / f"h{h:.4f}", progress)
 
 
 def reproduce_paper(out: Path, quick: bool = False, progress=None, log=None) -> dict:

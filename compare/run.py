@@ -188,7 +188,16 @@ def run_fem(scene: Scene, callback=None):
                       buckled_axis_deg=meas["buckled_axis_deg"], takeoff_deg=meas["takeoff_deg"],
                       curvature=meas["curvature"])
         point_data = dict(deficit=meas["fields"]["deficit"], K=meas["fields"]["K"])
-    point_data["K_hessian"] = _vertex_hessian_K(plate, res.x, mesh)
+    K_elem = _element_hessian_K(plate, res.x)
+    if R is not None and eps is not None:
+        from compare.measures import continuum_region_integrals
+
+        result["curvature_continuum"] = continuum_region_integrals(
+            ref, mesh.triangles, K_elem, R, meas["buckled_axis_deg"] or 0.0)
+    tri = mesh.triangles
+    cnt = np.bincount(tri.ravel(), minlength=len(mesh.points))
+    point_data["K_hessian"] = np.bincount(tri.ravel(), np.repeat(K_elem, 3),
+                                          minlength=len(mesh.points)) / np.maximum(cnt, 1)
     surface = dict(points=pts, triangles=mesh.triangles, reference=ref, point_data=point_data)
     return result, surface
 
@@ -219,16 +228,12 @@ def _fem_developable_start(mesh, model, scene):
     return x0
 
 
-def _vertex_hessian_K(plate, x, mesh):
-    """det(grad grad w) of the Morley field (piecewise constant), averaged to vertices."""
+def _element_hessian_K(plate, x):
+    """det(grad grad w) of the Morley field per triangle (mean over quadrature points)."""
     bw = plate.basis.split_bases()[1]
     iw = plate.basis.split_indices()[1]
     hess = bw.interpolate(x[iw]).hess  # (2, 2, E, Q)
-    det = (hess[0, 0] * hess[1, 1] - hess[0, 1] * hess[1, 0]).mean(axis=1)
-    tri = mesh.triangles
-    num = np.bincount(tri.ravel(), np.repeat(det, 3), minlength=len(mesh.points))
-    cnt = np.bincount(tri.ravel(), minlength=len(mesh.points))
-    return num / np.maximum(cnt, 1)
+    return (hess[0, 0] * hess[1, 1] - hess[0, 1] * hess[1, 0]).mean(axis=1)
 
 
 def run_scene(scene: Scene, callback=None):
@@ -238,6 +243,47 @@ def run_scene(scene: Scene, callback=None):
     if scene.model == "fem":
         return run_fem(scene, callback)
     raise ValueError(f"model = {scene.model!r} is not available")
+
+
+def run_or_reuse(scene: Scene, directory, progress=None):
+    """Solve ``scene`` into the run directory, or reuse it when it holds a
+    converged run of the same resolved config.
+
+    Returns
+    -------
+    result : dict
+        The ``result.json`` contract.
+    surface : dict
+        ``points``, ``triangles``, ``reference`` (N, 3).
+    """
+    import json
+    from pathlib import Path
+
+    from compare.config import to_toml
+    from compare.output import provenance, write_run, write_surface
+
+    d = Path(directory)
+    cfg = to_toml(scene.model_dump())
+    if (d / "result.json").exists() and (d / "config.toml").exists():
+        old = json.loads((d / "result.json").read_text())
+        if (d / "config.toml").read_text() == cfg and old.get("converged"):
+            import meshio
+
+            m = meshio.read(d / "surface.vtu")
+            surf = dict(points=m.points, triangles=m.cells_dict["triangle"],
+                        reference=m.point_data["reference"])
+            return old, surf
+    result, surf = run_scene(scene, progress)
+    result["provenance"] = provenance()
+    result = json_ready(result)
+
+    def writer(path, s=surf):
+        write_surface(path, s["points"], s["triangles"],
+                      {"reference": s["reference"], **s.get("point_data", {})})
+
+    write_run(d, {"config.toml": cfg, "result.json": result, "surface.vtu": writer},
+              overwrite=True)
+    return result, surf
 
 
 def json_ready(obj):
