@@ -71,6 +71,7 @@ class Fem(_Strict):
     core_size: float | None = Field(None, gt=0)
     element: Literal["p3-morley", "p2-morley"] = "p3-morley"
     maxiter: int = Field(200, ge=1)
+    symmetry: Literal["none", "mirror"] = "none"
 
 
 class Rim(_Strict):
@@ -142,6 +143,8 @@ class Scene(_Strict):
         if self.fem.mesh_size > self.sheet.size / 2:
             raise ValueError(f"fem.mesh_size = {self.fem.mesh_size!r} is too coarse for "
                              f"sheet.size = {self.sheet.size!r} (at most half of it)")
+        if self.fem.symmetry == "mirror" and self.push.deflection is None:
+            raise ValueError("fem.symmetry = 'mirror' needs push.deflection (the d-cone scene)")
         d = self.push.deflection
         if d is not None and not 0 < d <= 0.25 and self.rim.enabled:
             raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25]")

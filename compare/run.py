@@ -131,8 +131,9 @@ def run_fem(scene: Scene, callback=None):
     mat = plate_material(scene)
     R = scene.rim.radius if scene.rim.enabled else None
     fs = scene.fem
+    mirror = fs.symmetry == "mirror"
     mesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, fs.mesh_size,
-                      fs.rim_size, fs.core_size)
+                      fs.rim_size, fs.core_size, half=mirror)
     rim_len = fs.rim_size or fs.mesh_size / 3
     k_rim = 0.0
     if R is not None:
@@ -147,7 +148,8 @@ def run_fem(scene: Scene, callback=None):
         rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
     x0 = None
     if R is not None and eps is not None:
-        x0 = _fem_developable_start(mesh, model, scene)
+        # with the mirror the fold lies on the symmetry line y = 0
+        x0 = _fem_developable_start(mesh, model, scene, 0.0 if mirror else None)
     res = solve_plate(mesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
                       eig_check=R is not None, gtol=None, backend=scene.solver.backend)
     plate = res.plate
@@ -155,6 +157,14 @@ def run_fem(scene: Scene, callback=None):
     u = plate.displacement_at_vertices(res.x)
     ref = np.column_stack([mesh.points, np.zeros(len(mesh.points))])
     pts = np.column_stack([mesh.points + u, w])
+    tri = mesh.triangles
+    K_elem = _element_hessian_K(plate, res.x)
+    half = 2.0 if mirror else 1.0  # energies and the reaction of the full sheet
+    if mirror:
+        from fem.mesh import mirror_surface
+
+        ref, pts, tri, _ = mirror_surface(ref, pts, tri)
+        K_elem = np.concatenate([K_elem, K_elem])
     result = dict(
         model="fem",
         converged=bool(res.success),
@@ -163,11 +173,13 @@ def run_fem(scene: Scene, callback=None):
         function_evaluations=int(res.nfev),
         hessian_evaluations=int(res.nhev),
         force_norm_inf=float(res.gradient_norm),
-        energy=dict(stretch=res.energy["stretch"], bend=res.energy["bend"],
-                    rim=res.energy["rim"], push=res.energy["push"] + res.energy["pressure"],
-                    total=res.energy["total"]),
+        energy={k: half * v for k, v in dict(
+            stretch=res.energy["stretch"], bend=res.energy["bend"], rim=res.energy["rim"],
+            push=res.energy["push"] + res.energy["pressure"],
+            total=res.energy["total"]).items()},
         centre_deflection=res.centre_deflection,
-        push_force=res.reaction if scene.push.force is None else float(scene.push.force),
+        push_force=half * res.reaction if scene.push.force is None else float(scene.push.force),
+        symmetry=fs.symmetry,
         hessian_lowest_eigenvalues=res.lowest_eigenvalues,
         parameters=dict(**mat, h=scene.sheet.thickness, R=R, size=scene.sheet.size,
                         shape=scene.sheet.shape, mesh_size=fs.mesh_size, element=fs.element,
@@ -175,34 +187,31 @@ def run_fem(scene: Scene, callback=None):
                         edge_inplane=scene.edge.inplane, pressure=scene.load.pressure,
                         F=scene.push.force, epsilon=eps, dofs=int(plate.N),
                         seed=scene.seed, method="newton", gtol=None),
-        counts=dict(vertices=len(mesh.points), triangles=len(mesh.triangles),
-                    dofs=int(plate.N)),
+        counts=dict(vertices=len(ref), triangles=len(tri), dofs=int(plate.N)),
     )
     point_data = {}
     if R is not None and eps is not None:
         z_contact = 0.0
         result["epsilon"] = float((res.centre_deflection - z_contact) / R)
-        meas = dcone_measures(ref, pts, mesh.triangles, R, result["epsilon"])
+        meas = dcone_measures(ref, pts, tri, R, result["epsilon"])
         result.update(profile_slope_OP=meas["profile_slope_OP"],
                       lifted_regions=meas["lifted_regions"], aperture_deg=meas["aperture_deg"],
                       buckled_axis_deg=meas["buckled_axis_deg"], takeoff_deg=meas["takeoff_deg"],
                       curvature=meas["curvature"])
         point_data = dict(deficit=meas["fields"]["deficit"], K=meas["fields"]["K"])
-    K_elem = _element_hessian_K(plate, res.x)
     if R is not None and eps is not None:
         from compare.measures import continuum_region_integrals
 
         result["curvature_continuum"] = continuum_region_integrals(
-            ref, mesh.triangles, K_elem, R, meas["buckled_axis_deg"] or 0.0)
-    tri = mesh.triangles
-    cnt = np.bincount(tri.ravel(), minlength=len(mesh.points))
+            ref, tri, K_elem, R, meas["buckled_axis_deg"] or 0.0)
+    cnt = np.bincount(tri.ravel(), minlength=len(ref))
     point_data["K_hessian"] = np.bincount(tri.ravel(), np.repeat(K_elem, 3),
-                                          minlength=len(mesh.points)) / np.maximum(cnt, 1)
-    surface = dict(points=pts, triangles=mesh.triangles, reference=ref, point_data=point_data)
+                                          minlength=len(ref)) / np.maximum(cnt, 1)
+    surface = dict(points=pts, triangles=tri, reference=ref, point_data=point_data)
     return result, surface
 
 
-def _fem_developable_start(mesh, model, scene):
+def _fem_developable_start(mesh, model, scene, fold_angle=None):
     """The lattice's developable start, projected onto the plate's spaces."""
     from dcone.geometry import developable_cone
     from fem.plate import FvKPlate
@@ -210,7 +219,8 @@ def _fem_developable_start(mesh, model, scene):
     plate = FvKPlate(mesh, model)
     R = model.rim_radius
     eps = scene.push.deflection
-    args = (R, eps, 0.0, scene.start.fold_angle, scene.start.half_width)
+    angle = scene.start.fold_angle if fold_angle is None else fold_angle
+    args = (R, eps, 0.0, angle, scene.start.half_width)
 
     def disp(p):
         x, y, _ = developable_cone(p[0], p[1], *args)

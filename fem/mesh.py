@@ -34,6 +34,16 @@ class SheetMesh:
     rim_edges: np.ndarray
     centre: int
     boundary_edges: np.ndarray
+    symmetry_edges: np.ndarray | None = None
+
+    @property
+    def outer_edges(self) -> np.ndarray:
+        """Boundary edges off the mirror line (all boundary edges of a full sheet)."""
+        if self.symmetry_edges is None or not len(self.symmetry_edges):
+            return self.boundary_edges
+        sym = {tuple(sorted(e)) for e in self.symmetry_edges}
+        keep = [tuple(sorted(e)) not in sym for e in self.boundary_edges]
+        return self.boundary_edges[np.array(keep, dtype=bool)]
 
 
 def _import_gmsh():
@@ -55,6 +65,7 @@ def sheet_mesh(
     rim_size: float | None = None,
     core_size: float | None = None,
     refine_width: float | None = None,
+    half: bool = False,
 ) -> SheetMesh:
     """Mesh a disk of radius ``size`` or a hexagon of side ``size`` with gmsh.
 
@@ -73,6 +84,9 @@ def sheet_mesh(
         Element size at the rim circle and at the centre (default mesh_size / 3).
     refine_width : float, optional
         Distance over which the size grows back to ``mesh_size`` (default 0.25 size).
+    half : bool
+        Mesh only the half y >= 0 (for mirror symmetry about the x axis); the
+        edges on y = 0 are returned as ``symmetry_edges``.
 
     Returns
     -------
@@ -101,10 +115,15 @@ def sheet_mesh(
             pts = [occ.addPoint(size * np.cos(t), size * np.sin(t), 0) for t in ang]
             lines = [occ.addLine(pts[i], pts[(i + 1) % 6]) for i in range(6)]
             surf = occ.addPlaneSurface([occ.addCurveLoop(lines)])
+        if half:
+            box = occ.addRectangle(-2 * size, 0, 0, 4 * size, 2 * size)
+            cut, _ = occ.intersect([(2, surf)], [(2, box)])
+            surf = cut[0][1]
         centre = occ.addPoint(0, 0, 0)
         tools = [(0, centre)]
         if rim_radius is not None:
-            rim = occ.addCircle(0, 0, 0, rim_radius)
+            rim = occ.addCircle(0, 0, 0, rim_radius, angle1=0.0, angle2=np.pi) if half else \
+                occ.addCircle(0, 0, 0, rim_radius)
             tools.append((1, rim))
         out, _ = occ.fragment([(2, surf)], tools)
         occ.synchronize()
@@ -179,4 +198,46 @@ def sheet_mesh(
     from dcone.topology import boundary_edges
 
     centre_idx = int(np.argmin(np.hypot(pts[:, 0], pts[:, 1])))
-    return SheetMesh(pts, tri, rim_e, centre_idx, boundary_edges(tri))
+    bnd = boundary_edges(tri)
+    sym = None
+    if half:
+        on_line = np.abs(pts[:, 1]) <= 1e-9 * size
+        sym = bnd[on_line[bnd].all(axis=1)]
+    return SheetMesh(pts, tri, rim_e, centre_idx, bnd, sym)
+
+
+def mirror_surface(reference: np.ndarray, deformed: np.ndarray, triangles: np.ndarray,
+                   tol: float = 1e-9):
+    """The full sheet from a half sheet mirrored about y = 0.
+
+    Vertices on the line (|y| <= tol in the reference) are shared; the mirrored
+    triangles are reversed to keep a consistent orientation; the deformed y
+    (and in-plane v) changes sign, x and z do not.
+
+    Parameters
+    ----------
+    reference : (N, 2) or (N, 3) array
+    deformed : (N, 3) array
+    triangles : (M, 3) int array
+
+    Returns
+    -------
+    reference (N', dim), deformed (N', 3), triangles (2M, 3), and the index map
+    (N',) from each full-sheet vertex to its half-sheet vertex.
+    """
+    ref = np.asarray(reference, dtype=float)
+    x = np.asarray(deformed, dtype=float)
+    on = np.abs(ref[:, 1]) <= tol
+    off = np.flatnonzero(~on)
+    n = len(ref)
+    image = np.arange(n)
+    image[off] = n + np.arange(len(off))
+    ref_m = ref[off].copy()
+    ref_m[:, 1] *= -1
+    x_m = x[off].copy()
+    x_m[:, 1] *= -1
+    tri_m = image[np.asarray(triangles)][:, [0, 2, 1]]
+    full_ref = np.concatenate([ref, ref_m])
+    full_x = np.concatenate([x, x_m])
+    source = np.concatenate([np.arange(n), off])
+    return full_ref, full_x, np.concatenate([triangles, tri_m]), source

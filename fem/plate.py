@@ -148,9 +148,13 @@ class FvKPlate:
         self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
                                  model.kappa_g, model.pressure, mask)
 
+    def _facets_of(self, edges):
+        key = {tuple(sorted(e)): i for i, e in enumerate(self.skmesh.facets.T)}
+        return np.array([key[tuple(sorted(e))] for e in edges], dtype=np.int64)
+
     def _fixed_dofs(self):
         b = self.basis
-        bf = self.skmesh.boundary_facets()
+        bf = self._facets_of(self.mesh.outer_edges)
         bd = b.get_dofs(bf)
         fixed = []
         md = self.model
@@ -168,6 +172,10 @@ class FvKPlate:
             raise ValueError(
                 f"edge.bending must be 'free', 'clamped' or 'simply_supported', got "
                 f"{md.edge_bending!r}")
+        if self.mesh.symmetry_edges is not None and len(self.mesh.symmetry_edges):
+            # mirror about y = 0: no normal displacement, no normal slope
+            sd = b.get_dofs(self._facets_of(self.mesh.symmetry_edges))
+            fixed += [sd.nodal["u^2^1"], sd.facet["u^2^1"], sd.facet["u_n^2"]]
         if md.deflection is not None:
             fixed.append([self.centre_w])
         if md.fix_deflection:
