@@ -119,11 +119,11 @@ def plate_material(scene: Scene) -> dict:
     return dict(young_2d=float(y2d), poisson=float(nu), bending=float(D), gaussian=float(kg))
 
 
-def run_fem(scene: Scene, callback=None):
+def run_fem(scene: Scene, callback=None, mesh=None):
     """Solve the scene on the FvK plate (gmsh mesh, P3/P2 x Morley).
 
     Returns the result contract and the deformed P1 surface (x + u, y + v, w) at
-    the mesh vertices.
+    the mesh vertices. ``mesh`` replaces the scene's gmsh mesh (tests).
     """
     from fem.mesh import sheet_mesh
     from fem.plate import PlateModel, solve_plate
@@ -132,8 +132,9 @@ def run_fem(scene: Scene, callback=None):
     R = scene.rim.radius if scene.rim.enabled else None
     fs = scene.fem
     mirror = fs.symmetry == "mirror"
-    mesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, fs.mesh_size,
-                      fs.rim_size, fs.core_size, half=mirror)
+    if mesh is None:
+        mesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, fs.mesh_size,
+                          fs.rim_size, fs.core_size, half=mirror)
     rim_len = fs.rim_size or fs.mesh_size / 3
     k_rim = 0.0
     if R is not None:

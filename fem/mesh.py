@@ -241,3 +241,20 @@ def mirror_surface(reference: np.ndarray, deformed: np.ndarray, triangles: np.nd
     full_x = np.concatenate([x, x_m])
     source = np.concatenate([np.arange(n), off])
     return full_ref, full_x, np.concatenate([triangles, tri_m]), source
+
+
+def mirrored_mesh(half: SheetMesh) -> SheetMesh:
+    """The full, exactly mirror-symmetric mesh of a half mesh (y >= 0)."""
+    from dcone.topology import boundary_edges, edges_from_triangles
+
+    ref, _, tri, _ = mirror_surface(half.points, np.zeros((len(half.points), 3)),
+                                    half.triangles)
+    pts = ref[:, :2]
+    rim = np.zeros((0, 2), dtype=np.int64)
+    if len(half.rim_edges):
+        R = float(np.hypot(*half.points[half.rim_edges[0, 0]]))
+        r = np.hypot(pts[:, 0], pts[:, 1])
+        e = edges_from_triangles(tri)
+        rim = e[(np.abs(r[e] - R) <= 1e-9 * max(R, 1.0)).all(axis=1)]
+    return SheetMesh(pts, tri, rim, int(np.argmin(np.hypot(pts[:, 0], pts[:, 1]))),
+                     boundary_edges(tri), None)

@@ -51,3 +51,28 @@ def test_rim_penalty_does_not_change_the_answer():
         assert out[factor]["push_force"] == pytest.approx(out[1.0]["push_force"], rel=5e-3)
         assert out[factor]["energy"]["total"] == pytest.approx(out[1.0]["energy"]["total"],
                                                                rel=5e-3)
+
+
+@pytest.mark.slow
+def test_mirror_symmetry_on_the_same_mesh():
+    # the half sheet against the full sheet on the exactly mirrored mesh
+    # (disk of radius 52, mesh size 4): measured 18.5 s / 19.9k dofs against
+    # 57 s / 39.5k dofs; the unconstrained solve from the same start ends in an
+    # asymmetric local minimum 0.5 % higher in energy (axis -0.66 deg), so the
+    # mirror state is admissible and lower: d-cone minima are not unique here
+    from compare.run import run_fem
+    from fem.mesh import mirrored_mesh, sheet_mesh
+
+    base = ["sheet.shape=disk", "sheet.size=52", "fem.mesh_size=4.0"]
+    half = load_scene(preset="paper", model="fem", overrides=[*base, "fem.symmetry=mirror"])
+    rm, _ = run_fem(half)
+    full_mesh = mirrored_mesh(sheet_mesh("disk", 52.0, 38.0, 4.0, half=True))
+    full = load_scene(preset="paper", model="fem", overrides=[*base, "start.fold_angle=0.0"])
+    rf, _ = run_fem(full, mesh=full_mesh)
+    assert rm["converged"] and rf["converged"]
+    assert rm["counts"]["vertices"] == rf["counts"]["vertices"]
+    assert rm["parameters"]["dofs"] < 0.55 * rf["parameters"]["dofs"]
+    el = {k: r["energy"]["stretch"] + r["energy"]["bend"] for k, r in (("m", rm), ("f", rf))}
+    assert el["m"] <= el["f"] * (1 + 1e-9)
+    assert rm["push_force"] == pytest.approx(rf["push_force"], rel=0.06)
+    assert rm["hessian_lowest_eigenvalues"][0] > 1e-9  # no rotation zero mode
