@@ -46,7 +46,9 @@ def lifted_regions(
     gap = rim_gap(deformed[sel], R)
     phi = np.mod(np.arctan2(deformed[sel, 1], deformed[sel, 0]), 2 * np.pi)
     if bins is None:
-        bins = max(24, int(2 * np.pi * R / 1.5))
+        # ~1.5 a per bin on the lattice; on a coarse mesh at least ~3 band
+        # vertices per bin, so that an empty or one-vertex bin does not read as lift-off
+        bins = max(24, min(int(2 * np.pi * R / 1.5), int(sel.sum() // 3)))
     which = np.minimum((phi / (2 * np.pi) * bins).astype(int), bins - 1)
     prof = np.full(bins, np.inf)
     np.minimum.at(prof, which, gap)
