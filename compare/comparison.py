@@ -113,11 +113,9 @@ def run_comparison(scene: Scene, out: Path, progress=None, log=None) -> dict:
 
 
 def _fmt(v):
-    if v is None:
-        return "—"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v)
+    from compare.paper import fmt
+
+    return fmt(v, 4)
 
 
 def _report(cmp: dict) -> str:

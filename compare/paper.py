@@ -126,12 +126,16 @@ def reproduce_paper(out: Path, quick: bool = False, progress=None, log=None) -> 
     return summary
 
 
-def _fmt(v):
+def fmt(v, digits: int = 3) -> str:
+    """A number for a report table: ``digits`` significant figures, "—" for None."""
     if v is None:
         return "—"
     if isinstance(v, float):
-        return f"{v:.3g}"
+        return f"{v:.{digits}g}"
     return str(v)
+
+
+_fmt = fmt
 
 
 def _markdown(s: dict) -> str:
