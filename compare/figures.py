@@ -126,6 +126,11 @@ def fig5_krim(h, ratio, path, R=None):
         hh = np.geomspace(h[ok].min(), h[ok].max(), 20)
         ax.loglog(hh, np.exp(np.polyval(p, np.log(hh))), "--", label=f"fit exponent {p[0]:.2f}")
     ax.axhline(1.0, color="k", lw=0.6, ls=":", label="K/K0 = 1 (Wang & Witten 2009)")
+    if ok.sum() >= 1:
+        # a slope-1/3 guide through the points' geometric mean (Wang 2011)
+        hh = np.geomspace(h[ok].min(), h[ok].max(), 20)
+        g = np.exp(np.mean(np.log(ratio[ok])) - np.mean(np.log(h[ok])) / 3)
+        ax.loglog(hh, g * hh ** (1 / 3), "k-.", lw=0.8, label=r"$\propto h^{1/3}$ (Wang 2011)")
     ax.set_xlabel("h (a)")
     ax.set_ylabel(r"$|K_{\rm rim}|/K_0$")
     ax.legend()
