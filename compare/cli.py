@@ -170,6 +170,47 @@ def compare(
 
 
 @app.command()
+def sweep(
+    sweep_file: Path = typer.Argument(..., help="sweep TOML: base, [set], [grid]"),
+    out: Path = typer.Option(..., "--out", help="directory of the point run directories"),
+    executor: str = typer.Option("local:1", "--executor",
+                                 help="local:N | dask-local:N | dask:ADDRESS"),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="progress bar"),
+):
+    """Run the cartesian product of scene overrides; skip finished points, retry failed.
+
+    Writes OUT/<hash>/ per point, OUT/<hash>.failed.json for a failed one, and the
+    table OUT/sweep.csv and OUT/sweep.nc.
+    """
+    from compare.sweep import load_sweep, make_executor, run_sweep
+
+    try:
+        sw = load_sweep(sweep_file)
+        ex, close = make_executor(executor)
+    except ConfigError as exc:
+        _fail(str(exc))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(sw["points"]), desc="points", file=sys.stderr)
+    try:
+        res = run_sweep(sw, out, ex, (lambda s: bar.update(1)) if bar else None)
+    except KeyboardInterrupt:
+        typer.echo("interrupted: finished points are kept; re-run to complete", err=True)
+        raise typer.Exit(130) from None
+    finally:
+        if bar is not None:
+            bar.close()
+        close()
+    failed = [s for s in res["statuses"] if s["status"] == "failed"]
+    typer.echo(f"{len(sw['points'])} points: {res['skipped']} already done, "
+               f"{res['submitted'] - len(failed)} run, {len(failed)} failed -> {out}/sweep.csv")
+    if failed:
+        raise typer.Exit(EXIT_NOT_CONVERGED)
+
+
+@app.command()
 def presets():
     """List the scene presets."""
     for name, doc in PRESETS.items():

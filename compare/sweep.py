@@ -1,0 +1,237 @@
+"""``dcone sweep``: a cartesian product of scene overrides, one run directory per
+point, on any ``concurrent.futures.Executor`` (a local process pool, or dask).
+
+Sweep file (contract)::
+
+    base = "paper"                 # a preset name or a scene file path
+    [set]                          # fixed overrides
+    "sheet.size" = 16
+    [grid]                         # lists; their cartesian product is swept
+    "sheet.thickness" = [0.2, 0.1]
+    model = ["lattice", "fem"]
+
+Each point runs in ``OUT/<hash>/`` where the hash is of its resolved config,
+written atomically; a re-run skips finished points and retries failed ones.
+A failed point is recorded in ``OUT/<hash>.failed.json`` and never stops the
+sweep. The gathered table is ``OUT/sweep.csv`` and ``OUT/sweep.nc`` (xarray,
+dims = the swept keys).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import tomllib
+import traceback
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from compare.config import PRESETS, ConfigError, load_scene, to_toml
+
+COLUMNS = [
+    ("converged",), ("iterations",), ("wall_seconds",), ("force_norm_inf",), ("epsilon",),
+    ("push_force",), ("profile_slope_OP",), ("aperture_deg",), ("lifted_regions",),
+    ("energy", "stretch"), ("energy", "bend"), ("energy", "total"),
+    ("curvature", "K_rim_over_K0"), ("curvature", "Crr_over_Ctt_rim"),
+    ("curvature", "negative_band_width"),
+    ("curvature", "sector_band", "int_K"), ("curvature", "sector_band", "int_abs_K"),
+    ("curvature", "core", "int_K"), ("curvature", "rim_region", "int_K"),
+]
+
+
+def _literal(v) -> str:
+    return to_toml({"v": v}).split("=", 1)[1].strip()
+
+
+def load_sweep(path: str | Path) -> dict:
+    """Read and check a sweep file; every point's scene is validated up front.
+
+    Returns
+    -------
+    dict
+        ``base``, ``set``, ``grid`` and ``points``: a list of (overrides dict, Scene).
+
+    Raises
+    ------
+    ConfigError
+        Naming the key (and, for a bad point, its overrides).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"sweep file {str(p)!r} not found")
+    try:
+        doc = tomllib.loads(p.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"sweep file {str(p)!r} is not valid TOML: {exc}") from exc
+    unknown = set(doc) - {"base", "set", "grid"}
+    if unknown:
+        raise ConfigError(f"unknown sweep key(s) {sorted(unknown)}; expected base, set, grid")
+    base = doc.get("base", "paper")
+    fixed = doc.get("set", {})
+    grid = doc.get("grid", {})
+    if not isinstance(base, str):
+        raise ConfigError(f"base = {base!r} must be a preset name or a scene file path")
+    if not isinstance(fixed, dict) or not isinstance(grid, dict):
+        raise ConfigError("[set] and [grid] must be tables")
+    for key, vals in grid.items():
+        if not isinstance(vals, list) or not vals:
+            raise ConfigError(f"grid.{key} = {vals!r} must be a non-empty list")
+    preset, config = (base, None) if base in PRESETS else (None, (p.parent / base))
+    keys = list(grid)
+    points = []
+    for combo in itertools.product(*(grid[k] for k in keys)):
+        over = {**fixed, **dict(zip(keys, combo, strict=True))}
+        model = over.pop("model", None)
+        items = [f"{k}={_literal(v)}" for k, v in over.items()]
+        try:
+            scene = load_scene(config, preset, items, model)
+        except ConfigError as exc:
+            raise ConfigError(f"point {dict(zip(keys, combo, strict=True))}: {exc}") from None
+        points.append((dict(zip(keys, combo, strict=True)), scene))
+    return dict(base=base, set=fixed, grid=grid, keys=keys, points=points)
+
+
+def point_hash(scene) -> str:
+    return hashlib.sha1(to_toml(scene.model_dump()).encode()).hexdigest()[:16]
+
+
+def run_point(scene_doc: dict, directory: str) -> dict:
+    """Solve one point into ``directory`` (module level: picklable for any executor).
+
+    Returns a status dict; never raises for a solver or input failure.
+    """
+    import os
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
+    from compare.config import validate_scene
+    from compare.run import run_or_reuse
+
+    d = Path(directory)
+    failed = d.with_name(d.name + ".failed.json")
+    try:
+        scene = validate_scene(scene_doc)
+        result, _ = run_or_reuse(scene, d)
+        if failed.exists():
+            failed.unlink()
+        return dict(dir=str(d), status="done", converged=bool(result["converged"]))
+    except Exception as exc:  # noqa: BLE001 - a failed point is recorded, never fatal
+        failed.write_text(json.dumps(dict(error=repr(exc), traceback=traceback.format_exc()),
+                                     indent=2) + "\n")
+        return dict(dir=str(d), status="failed", error=repr(exc))
+
+
+def make_executor(spec: str):
+    """``local:N`` (process pool), ``dask-local:N`` (a LocalCluster) or ``dask:ADDRESS``.
+
+    Returns (executor, closer).
+    """
+    kind, _, arg = spec.partition(":")
+    if kind == "local":
+        n = int(arg or 1)
+        if n < 1:
+            raise ConfigError(f"--executor {spec!r}: N must be at least 1")
+        ex = ProcessPoolExecutor(max_workers=n)
+        return ex, ex.shutdown
+    if kind in ("dask-local", "dask"):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError as exc:
+            raise ConfigError(f"--executor {spec!r} needs dask.distributed: "
+                              "pip install 'dcone[dask]'") from exc
+        if kind == "dask-local":
+            cluster = LocalCluster(n_workers=int(arg or 1), threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
+            client = Client(cluster)
+
+            def close():
+                client.close()
+                cluster.close()
+        else:
+            if not arg:
+                raise ConfigError("--executor dask:ADDRESS needs the scheduler address")
+            client = Client(arg)
+            close = client.close
+        return client.get_executor(), close
+    raise ConfigError(f"--executor {spec!r}: expected local:N, dask-local:N or dask:ADDRESS")
+
+
+def run_sweep(sweep: dict, out: Path, executor: Executor, progress=None) -> dict:
+    """Submit every unfinished point, gather all finished ones into the table."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = {}
+    skipped = 0
+    for params, scene in sweep["points"]:
+        d = out / point_hash(scene)
+        res = d / "result.json"
+        if res.exists() and json.loads(res.read_text()).get("converged"):
+            skipped += 1
+            continue
+        jobs[executor.submit(run_point, scene.model_dump(), str(d))] = params
+    statuses = []
+    for fut in as_completed(jobs):
+        statuses.append(fut.result())
+        if progress is not None:
+            progress(statuses[-1])
+    table = gather(sweep, out)
+    return dict(submitted=len(jobs), skipped=skipped, statuses=statuses, table=table)
+
+
+def _get(d, path):
+    for p in path:
+        if not isinstance(d, dict) or p not in d:
+            return None
+        d = d[p]
+    return d
+
+
+def gather(sweep: dict, out: Path) -> list[dict]:
+    """One row per point (swept keys, hash, status, result columns) -> sweep.csv, sweep.nc."""
+    import csv
+
+    rows = []
+    for params, scene in sweep["points"]:
+        h = point_hash(scene)
+        res_path = out / h / "result.json"
+        row = {k: v for k, v in params.items()}
+        row["hash"] = h
+        if res_path.exists():
+            res = json.loads(res_path.read_text())
+            row["status"] = "done"
+            for path in COLUMNS:
+                row[".".join(path)] = _get(res, path)
+        else:
+            row["status"] = "failed" if (out / f"{h}.failed.json").exists() else "missing"
+        rows.append(row)
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    tmp = out / ".sweep.csv.tmp"
+    with tmp.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(out / "sweep.csv")
+    try:
+        _write_netcdf(rows, sweep["keys"], out)
+    except ImportError:
+        pass
+    return rows
+
+
+def _write_netcdf(rows, keys, out: Path):
+    import numpy as np
+    import pandas as pd
+    import xarray as xr
+
+    df = pd.DataFrame(rows)
+    num = [c for c in df.columns if c not in keys and c not in ("hash", "status")]
+    for c in num:
+        df[c] = pd.to_numeric(df[c], errors="coerce").astype(float)
+    ds = xr.Dataset.from_dataframe(df.set_index(keys)[num]) if keys else xr.Dataset(
+        {c: ((), float(df[c].iloc[0])) for c in num})
+    tmp = out / ".sweep.nc.tmp"
+    ds.attrs["note"] = "dcone sweep; NaN where a point failed or a measure does not apply"
+    ds.to_netcdf(tmp, engine="scipy")
+    tmp.replace(out / "sweep.nc")
+    del np

@@ -1,0 +1,106 @@
+"""dcone sweep: content-hashed point directories, skip and retry, executors, the table."""
+
+import json
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+import xarray as xr
+from typer.testing import CliRunner
+
+import compare.run
+from compare.cli import app
+from compare.config import ConfigError
+from compare.sweep import gather, load_sweep, point_hash, run_sweep
+
+SWEEP = """
+base = "small"
+[set]
+"sheet.size" = 12
+"rim.radius" = 8.0
+[grid]
+"sheet.thickness" = [0.2, 0.1]
+"""
+
+
+@pytest.fixture
+def sweep_file(tmp_path):
+    p = tmp_path / "sweep.toml"
+    p.write_text(SWEEP)
+    return p
+
+
+def test_local_pool_sweep_then_rerun_skips(tmp_path, sweep_file):
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["sweep", str(sweep_file), "--out", str(out),
+                                   "--executor", "local:2", "--no-progress"])
+    assert res.exit_code == 0, res.output
+    assert "2 points: 0 already done, 2 run, 0 failed" in res.output
+    sw = load_sweep(sweep_file)
+    dirs = [out / point_hash(scene) for _, scene in sw["points"]]
+    assert all((d / "result.json").exists() for d in dirs)
+    stamps = [(d / "result.json").stat().st_mtime_ns for d in dirs]
+    res2 = CliRunner().invoke(app, ["sweep", str(sweep_file), "--out", str(out),
+                                    "--executor", "local:2", "--no-progress"])
+    assert "2 points: 2 already done, 0 run, 0 failed" in res2.output
+    assert [(d / "result.json").stat().st_mtime_ns for d in dirs] == stamps
+    rows = (out / "sweep.csv").read_text().splitlines()
+    assert rows[0].startswith("sheet.thickness,hash,status,converged")
+    assert len(rows) == 3
+    ds = xr.open_dataset(out / "sweep.nc", engine="scipy")
+    assert dict(ds.sizes) == {"sheet.thickness": 2}
+    assert bool(ds["converged"].all())
+
+
+def test_failed_point_is_recorded_and_does_not_stop_the_sweep(tmp_path, sweep_file,
+                                                             monkeypatch):
+    real = compare.run.run_or_reuse
+
+    def flaky(scene, directory, progress=None):
+        if scene.sheet.thickness == 0.1:
+            raise RuntimeError("boom")
+        return real(scene, directory, progress)
+
+    monkeypatch.setattr(compare.run, "run_or_reuse", flaky)
+    sw = load_sweep(sweep_file)
+    out = tmp_path / "out"
+    with ThreadPoolExecutor(1) as ex:
+        res = run_sweep(sw, out, ex)
+    status = {s["status"] for s in res["statuses"]}
+    assert status == {"done", "failed"}
+    bad = [scene for p, scene in sw["points"] if p["sheet.thickness"] == 0.1][0]
+    rec = json.loads((out / f"{point_hash(bad)}.failed.json").read_text())
+    assert rec["error"] == "RuntimeError('boom')"
+    assert {r["status"] for r in gather(sw, out)} == {"done", "failed"}
+    # the retry completes exactly the failed point
+    monkeypatch.setattr(compare.run, "run_or_reuse", real)
+    with ThreadPoolExecutor(1) as ex:
+        res = run_sweep(sw, out, ex)
+    assert res["skipped"] == 1 and res["submitted"] == 1
+    assert not (out / f"{point_hash(bad)}.failed.json").exists()
+
+
+def test_dask_local_cluster_sweep(tmp_path, sweep_file):
+    pytest.importorskip("distributed")
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["sweep", str(sweep_file), "--out", str(out),
+                                   "--executor", "dask-local:2", "--no-progress"])
+    assert res.exit_code == 0, res.output
+    assert "2 run, 0 failed" in res.output
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ('base = "nope"\n', "config file"),
+    ('base = "small"\nfoo = 1\n', "unknown sweep key(s) ['foo']"),
+    ('base = "small"\n[grid]\n"sheet.thickness" = 0.1\n', "must be a non-empty list"),
+    ('base = "small"\n[grid]\n"sheet.thickness" = [0.1, 2.0]\n',
+     "point {'sheet.thickness': 2.0}: sheet.thickness = 2.0 must be below"),
+    ('base = 3\n', "base = 3 must be a preset name"),
+])
+def test_bad_sweep_files(tmp_path, text, message):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_sweep(p)
+    assert message in str(err.value)
+    res = CliRunner().invoke(app, ["sweep", str(p), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and not (tmp_path / "o").exists()
