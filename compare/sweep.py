@@ -159,8 +159,13 @@ def make_executor(spec: str):
 
 def run_sweep(sweep: dict, out: Path, executor: Executor, progress=None) -> dict:
     """Submit every unfinished point, gather all finished ones into the table."""
+    import shutil
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    # temporaries of points whose worker died mid-write: never results, remove
+    for stale in out.glob(".*.tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)
     jobs = {}
     skipped = 0
     for params, scene in sweep["points"]:
@@ -172,7 +177,11 @@ def run_sweep(sweep: dict, out: Path, executor: Executor, progress=None) -> dict
         jobs[executor.submit(run_point, scene.model_dump(), str(d))] = params
     statuses = []
     for fut in as_completed(jobs):
-        statuses.append(fut.result())
+        try:
+            statuses.append(fut.result())
+        except Exception as exc:  # noqa: BLE001 - a killed worker loses only its point
+            statuses.append(dict(dir=None, status="failed", error=f"worker lost: {exc!r}",
+                                 params=jobs[fut]))
         if progress is not None:
             progress(statuses[-1])
     table = gather(sweep, out)

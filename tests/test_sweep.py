@@ -104,3 +104,34 @@ def test_bad_sweep_files(tmp_path, text, message):
     assert message in str(err.value)
     res = CliRunner().invoke(app, ["sweep", str(p), "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and not (tmp_path / "o").exists()
+
+
+def test_sigkilled_worker_loses_only_its_point(tmp_path, sweep_file, monkeypatch):
+    import os
+    import signal
+    from concurrent.futures import ProcessPoolExecutor
+
+    real = compare.run.run_or_reuse
+
+    def killer(scene, directory, progress=None):
+        if scene.sheet.thickness == 0.1:
+            os.kill(os.getpid(), signal.SIGKILL)  # the worker dies mid-point
+        return real(scene, directory, progress)
+
+    monkeypatch.setattr(compare.run, "run_or_reuse", killer)  # inherited by forked workers
+    sw = load_sweep(sweep_file)
+    out = tmp_path / "out"
+    import multiprocessing
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as ex:
+        res = run_sweep(sw, out, ex)
+    assert any(s["status"] == "failed" for s in res["statuses"])
+    done = [r for r in gather(sw, out) if r["status"] == "done"]
+    for r in done:  # every finished point is intact
+        assert json.loads((out / r["hash"] / "result.json").read_text())["converged"]
+    monkeypatch.setattr(compare.run, "run_or_reuse", real)
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as ex:
+        res = run_sweep(sw, out, ex)
+    # the re-run completes exactly the missing points
+    assert res["skipped"] == len(done) and res["submitted"] == 2 - len(done)
+    assert all(r["status"] == "done" for r in gather(sw, out))
