@@ -211,6 +211,29 @@ def sweep(
 
 
 @app.command()
+def bench(
+    out: Path = typer.Option(..., "--out", help="directory for bench.json and the plot"),
+    quick: bool = typer.Option(False, "--quick", help="a 12-a sheet instead of the paper's"),
+):
+    """Work-precision of the lattice minimisers: error against wall time per method.
+
+    Writes OUT/bench.json (every run, converged or not, with times, iterations,
+    evaluations and errors against the tightest Newton solve) and
+    OUT/work_precision.png.
+    """
+    from compare.bench import work_precision
+
+    s = work_precision(out, quick=quick)
+    for r in s["runs"]:
+        if "failed" in r:
+            typer.echo(f"{r['method']:7s} gtol {r['gtol']:.0e}: failed {r['failed']}")
+            continue
+        typer.echo(f"{r['method']:7s} gtol {r['gtol']:.0e}: {r['wall_seconds']:8.2f} s "
+                   f"{r['iterations']:7d} it  energy err {r.get('energy_error', float('nan')):.1e}"
+                   f"  converged {r['converged']}")
+
+
+@app.command()
 def presets():
     """List the scene presets."""
     for name, doc in PRESETS.items():
