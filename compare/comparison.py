@@ -29,7 +29,8 @@ MEASURES = [
      for q in ("int_K", "int_abs_K")]
 
 
-def _get(d, path):
+def get_path(d, path):
+    """``d[path[0]][path[1]]...``, or None where a key is missing."""
     for p in path:
         if not isinstance(d, dict) or p not in d:
             return None
@@ -51,12 +52,12 @@ def compare_results(lat: dict, fem: dict) -> dict:
     """Both values and the relative difference for every measure in :data:`MEASURES`."""
     out = {}
     for path in MEASURES:
-        a, b = _get(lat, path), _get(fem, path)
+        a, b = get_path(lat, path), get_path(fem, path)
         out[".".join(path)] = dict(lattice=a, fem=b, rel_diff=rel_diff(a, b))
     cc = fem.get("curvature_continuum", {})
     fem_k = {}
     for region in ("sector_band", "core", "rim_region", "edge_region"):
-        d = _get(fem, ("curvature", region))
+        d = get_path(fem, ("curvature", region))
         h = cc.get(region)
         if d and h:
             fem_k[region] = dict(deficit=d, hessian=h,

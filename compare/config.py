@@ -236,6 +236,17 @@ def apply_override(doc: dict, path: list[str], value: Any) -> dict:
     return doc
 
 
+def read_toml(path: str | Path, what: str) -> dict:
+    """Parse a TOML file; a missing or malformed file is a :class:`ConfigError`."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"{what} {str(p)!r} not found")
+    try:
+        return tomllib.loads(p.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{what} {str(p)!r} is not valid TOML: {exc}") from exc
+
+
 def load_scene(
     path: str | Path | None = None,
     preset: str | None = None,
@@ -254,15 +265,7 @@ def load_scene(
         if preset not in PRESETS:
             raise ConfigError(f"unknown preset {preset!r}; known: {', '.join(sorted(PRESETS))}")
         base = copy.deepcopy(PRESETS[preset])
-    user: dict = {}
-    if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"config file {str(p)!r} not found")
-        try:
-            user = tomllib.loads(p.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"config file {str(p)!r} is not valid TOML: {exc}") from exc
+    user: dict = {} if path is None else read_toml(path, "config file")
     if model is not None:
         user["model"] = model
     for item in overrides or []:

@@ -22,12 +22,12 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import tomllib
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from compare.config import PRESETS, ConfigError, load_scene, to_toml
+from compare.comparison import get_path
+from compare.config import PRESETS, ConfigError, load_scene, read_toml, to_toml
 
 COLUMNS = [
     ("converged",), ("iterations",), ("wall_seconds",), ("force_norm_inf",), ("epsilon",),
@@ -58,12 +58,7 @@ def load_sweep(path: str | Path) -> dict:
         Naming the key (and, for a bad point, its overrides).
     """
     p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"sweep file {str(p)!r} not found")
-    try:
-        doc = tomllib.loads(p.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"sweep file {str(p)!r} is not valid TOML: {exc}") from exc
+    doc = read_toml(p, "sweep file")
     unknown = set(doc) - {"base", "set", "grid"}
     if unknown:
         raise ConfigError(f"unknown sweep key(s) {sorted(unknown)}; expected base, set, grid")
@@ -188,14 +183,6 @@ def run_sweep(sweep: dict, out: Path, executor: Executor, progress=None) -> dict
     return dict(submitted=len(jobs), skipped=skipped, statuses=statuses, table=table)
 
 
-def _get(d, path):
-    for p in path:
-        if not isinstance(d, dict) or p not in d:
-            return None
-        d = d[p]
-    return d
-
-
 def gather(sweep: dict, out: Path) -> list[dict]:
     """One row per point (swept keys, hash, status, result columns) -> sweep.csv, sweep.nc."""
     import csv
@@ -210,7 +197,7 @@ def gather(sweep: dict, out: Path) -> list[dict]:
             res = json.loads(res_path.read_text())
             row["status"] = "done"
             for path in COLUMNS:
-                row[".".join(path)] = _get(res, path)
+                row[".".join(path)] = get_path(res, path)
         else:
             row["status"] = "failed" if (out / f"{h}.failed.json").exists() else "missing"
         rows.append(row)
