@@ -126,10 +126,12 @@ def paper(
     finally:
         bar.close()
     c = s["main"]["curvature"]
+    # the published numbers belong to the paper's scene, not to the quick one
+    pub = ("", "", "") if quick else (" (paper -5.5e-05)", " (paper 2.8e-03)", " (paper -0.092)")
     typer.echo(
-        f"h = {s['main']['h']}: sector band int K = {c['sector_band']['int_K']:.3g} "
-        f"(paper -5.5e-05), int |K| = {c['sector_band']['int_abs_K']:.3g} (paper 2.8e-03); "
-        f"slope OP = {s['main']['profile_slope_OP']:.4f} (paper -0.092) -> {out}/report.html"
+        f"h = {s['main']['h']}: sector band int K = {c['sector_band']['int_K']:.3g}{pub[0]}, "
+        f"int |K| = {c['sector_band']['int_abs_K']:.3g}{pub[1]}; "
+        f"slope OP = {s['main']['profile_slope_OP']:.4f}{pub[2]} -> {out}/report.html"
     )
     bad = [r["h"] for r in s["series"] if not r["converged"]]
     if bad:

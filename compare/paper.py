@@ -150,6 +150,9 @@ def _markdown(s: dict) -> str:
         "",
         "## Band integrals (Sec. III)",
         "",
+        "The published values are for the paper's scene (R_p = 60, R = 38, h = 0.102, "
+        "ε = 0.095); for other scenes they are shown for orientation only.",
+        "",
         "| region | ∫K dA (ours) | ∫K dA (paper) | ∫\\|K\\| dA (ours) | ∫\\|K\\| dA (paper) "
         "| \\|∫K\\|/∫\\|K\\| (ours) |",
         "|---|---|---|---|---|---|",
