@@ -107,7 +107,6 @@ def curvature_tensor(reference, deformed, triangles) -> dict:
     # the vertex across each edge: edge (a, b) of triangle t is hinge (a, b, c, l)
     hinges = hinges_from_triangles(tri)
     n = len(ref)
-    key = {}
     opp = -np.ones((m, 3), dtype=np.int64)
     hk = hinges[:, 0] * n + hinges[:, 1]
     order = np.argsort(hk)
@@ -122,7 +121,6 @@ def curvature_tensor(reference, deformed, triangles) -> dict:
             # (a, b) forward: this triangle is (i, j, k) -> across is l; reversed: across is k
             val = hinges[h, 3] if s == 0 else hinges[h, 2]
             opp[hit, c] = val[hit]
-    del key
     ok = (opp >= 0).all(axis=1)
     idx = np.concatenate([tri, opp], axis=1)[ok]  # (m_ok, 6)
     p = x[idx]

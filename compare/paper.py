@@ -135,8 +135,6 @@ def fmt(v, digits: int = 3) -> str:
     return str(v)
 
 
-_fmt = fmt
-
 
 def _markdown(s: dict) -> str:
     m = s["main"]
@@ -160,23 +158,23 @@ def _markdown(s: dict) -> str:
     for key in ("sector_band", "core", "rim_region", "edge_region"):
         pub = s["published"].get(key, {})
         lines.append(
-            f"| {REGION_LABELS[key]} | {_fmt(c[key]['int_K'])} | {_fmt(pub.get('int_K'))} | "
-            f"{_fmt(c[key]['int_abs_K'])} | {_fmt(pub.get('int_abs_K'))} | "
-            f"{_fmt(abs(c[key]['int_K']) / c[key]['int_abs_K'])} |")
+            f"| {REGION_LABELS[key]} | {fmt(c[key]['int_K'])} | {fmt(pub.get('int_K'))} | "
+            f"{fmt(c[key]['int_abs_K'])} | {fmt(pub.get('int_abs_K'))} | "
+            f"{fmt(abs(c[key]['int_K']) / c[key]['int_abs_K'])} |")
     lines += [
         "",
         "## Shape",
         "",
         "| measure | ours | paper |",
         "|---|---|---|",
-        f"| profile slope along OP (Fig. 2) | {_fmt(m['profile_slope_OP'])} | "
+        f"| profile slope along OP (Fig. 2) | {fmt(m['profile_slope_OP'])} | "
         f"{s['published']['profile_slope_OP']} |",
-        f"| aperture of the lifted region (deg) | {_fmt(m['aperture_deg'])} | "
+        f"| aperture of the lifted region (deg) | {fmt(m['aperture_deg'])} | "
         f"{s['published']['aperture_deg']} (Cerda & Mahadevan) |",
-        f"| C_rr/C_θθ at the contacting rim | {_fmt(c['Crr_over_Ctt_rim'])} | "
+        f"| C_rr/C_θθ at the contacting rim | {fmt(c['Crr_over_Ctt_rim'])} | "
         "≈ −1 (Liang & Witten) |",
-        f"| K_rim/K0 | {_fmt(c['K_rim_over_K0'])} | → 1 in magnitude as h → 0 (Fig. 5) |",
-        f"| Σ angle deficits | {_fmt(c['deficit_sum'])} | ~1e-10 |",
+        f"| K_rim/K0 | {fmt(c['K_rim_over_K0'])} | → 1 in magnitude as h → 0 (Fig. 5) |",
+        f"| Σ angle deficits | {fmt(c['deficit_sum'])} | ~1e-10 |",
         "",
         "## Thickness series (Fig. 5)",
         "",
@@ -186,15 +184,15 @@ def _markdown(s: dict) -> str:
     ]
     for r in s["series"]:
         lines.append(
-            f"| {r['h']} | {r['converged']} | {r['iterations']} | {_fmt(r['epsilon'])} | "
-            f"{r['lifted_regions']} | {_fmt(r['aperture_deg'])} | {_fmt(r['profile_slope_OP'])} | "
-            f"{_fmt(r['K_rim_over_K0'])} | {_fmt(r['Crr_over_Ctt_rim'])} | "
-            f"{_fmt(r['negative_band_width'])} | {_fmt(r['sector_band']['int_K'])} | "
-            f"{_fmt(r['sector_band']['int_abs_K'])} |")
+            f"| {r['h']} | {r['converged']} | {r['iterations']} | {fmt(r['epsilon'])} | "
+            f"{r['lifted_regions']} | {fmt(r['aperture_deg'])} | {fmt(r['profile_slope_OP'])} | "
+            f"{fmt(r['K_rim_over_K0'])} | {fmt(r['Crr_over_Ctt_rim'])} | "
+            f"{fmt(r['negative_band_width'])} | {fmt(r['sector_band']['int_K'])} | "
+            f"{fmt(r['sector_band']['int_abs_K'])} |")
     ex = s["Krim_exponent"]
     lines += [
         "",
-        f"Power-law fit |K_rim|/K0 ∝ h^p over the series: p = {_fmt(ex)}. Wang & Witten (2009) "
+        f"Power-law fit |K_rim|/K0 ∝ h^p over the series: p = {fmt(ex)}. Wang & Witten (2009) "
         "read a trend towards 1 as h → 0; Wang (2011) reports a continued fall ∝ (h/R)^(1/3) "
         "over a wider range. Both are shown against the measured points, neither is built in.",
         "",

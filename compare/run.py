@@ -126,7 +126,7 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     the mesh vertices. ``mesh`` replaces the scene's gmsh mesh (tests).
     """
     from fem.mesh import sheet_mesh
-    from fem.plate import PlateModel, solve_plate
+    from fem.plate import FvKPlate, PlateModel, solve_plate
 
     mat = plate_material(scene)
     R = scene.rim.radius if scene.rim.enabled else None
@@ -147,12 +147,14 @@ def run_fem(scene: Scene, callback=None, mesh=None):
         pressure=scene.load.pressure, force=scene.push.force,
         deflection=None if eps is None else (eps * R if R is not None else eps),
         rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
+    plate = FvKPlate(mesh, model)
     x0 = None
     if R is not None and eps is not None:
         # with the mirror the fold lies on the symmetry line y = 0
-        x0 = _fem_developable_start(mesh, model, scene, 0.0 if mirror else None)
+        x0 = _fem_developable_start(plate, scene, 0.0 if mirror else None)
     res = solve_plate(mesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
-                      eig_check=R is not None, gtol=None, backend=scene.solver.backend)
+                      eig_check=R is not None, gtol=None, backend=scene.solver.backend,
+                      plate=plate)
     plate = res.plate
     w = plate.deflection_at_vertices(res.x)
     u = plate.displacement_at_vertices(res.x)
@@ -212,12 +214,11 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     return result, surface
 
 
-def _fem_developable_start(mesh, model, scene, fold_angle=None):
+def _fem_developable_start(plate, scene, fold_angle=None):
     """The lattice's developable start, projected onto the plate's spaces."""
     from dcone.geometry import developable_cone
-    from fem.plate import FvKPlate
 
-    plate = FvKPlate(mesh, model)
+    model = plate.model
     R = model.rim_radius
     eps = scene.push.deflection
     angle = scene.start.fold_angle if fold_angle is None else fold_angle

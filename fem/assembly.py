@@ -15,10 +15,6 @@ import numpy as np
 from dcone.assembly import BlockAssembler
 
 
-def _sym(t):
-    return 0.5 * (t + np.swapaxes(t, -4, -3)) if t.ndim >= 4 else t
-
-
 class FvKAssembler:
     """Energy, gradient and Hessian of the FvK plate for a P2 x Morley basis.
 

@@ -210,10 +210,6 @@ class FvKPlate:
             k = dd(p["prev"][1])
             return 0.5 * D * trace(k) ** 2 + KG * (k[0, 0] * k[1, 1] - k[0, 1] * k[1, 0])
 
-        @Functional
-        def load(p):
-            return -md.pressure * p["prev"][1]
-
         @LinearForm
         def residual(v, z, p):
             U, W = p["prev"]
@@ -247,7 +243,7 @@ class FvKPlate:
         def rim_tangent(u, w, v, z, p):
             return kr * (p["prev"][1] > hr) * w * z
 
-        self._f = dict(stretch=stretch, bend=bend, load=load, residual=residual,
+        self._f = dict(stretch=stretch, bend=bend, residual=residual,
                        tangent=tangent, rim_energy=rim_energy, rim_residual=rim_residual,
                        rim_tangent=rim_tangent)
 
@@ -322,8 +318,11 @@ class FvKPlate:
 
 
 def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=100,
-                callback=None, eig_check=False, backend="auto"):
+                callback=None, eig_check=False, backend="auto", plate=None):
     """Minimise the plate energy from ``x0`` (default: flat, centre at its deflection).
+
+    ``plate`` reuses an :class:`FvKPlate` already built for ``mesh`` and ``model``
+    (its set-up, the precomputed basis data, is the costly part).
 
     Returns
     -------
@@ -334,7 +333,7 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     """
     from dcone.newton import newton_minimize
 
-    plate = FvKPlate(mesh, model)
+    plate = FvKPlate(mesh, model) if plate is None else plate
     x = plate.initial() if x0 is None else np.array(x0, dtype=float)
     fun = plate.objective(x)
     if gtol is None:
