@@ -22,6 +22,11 @@ def _fail(msg: str) -> None:
     raise typer.Exit(EXIT_BAD_INPUT)
 
 
+def _fmt(value, spec: str) -> str:
+    # a non-finite number is null in result.json; a report line must not crash on it
+    return "n/a" if value is None else format(value, spec)
+
+
 class _Progress:
     """tqdm bar over solver iterations, with energy and max-norm force."""
 
@@ -58,10 +63,11 @@ def run(
 ):
     """Solve one scene; write config.toml, result.json and surface.vtu to OUT.
 
-    Exit code 0 when converged, 1 when the solver did not converge (the result is
-    still written, with converged = false), 2 on bad input (nothing written).
+    Exit code 0 when converged, 1 when the solver did not converge (result.json
+    is still written, with converged = false, beside surface.partial.vtu and a
+    NOT_CONVERGED marker instead of surface.vtu), 2 on bad input (nothing written).
     """
-    from compare.output import RunDirectoryExists, provenance, write_run, write_surface
+    from compare.output import RunDirectoryExists, provenance, run_files, write_run
     from compare.run import json_ready, run_scene
 
     try:
@@ -79,30 +85,26 @@ def run(
     result["wall_seconds"] = time.perf_counter() - t0
     result["provenance"] = provenance()
     result = json_ready(result)
-
-    def surface_writer(path, s=surface):
-        write_surface(path, s["points"], s["triangles"], {"reference": s["reference"],
-                      **s.get("point_data", {})})
-
     try:
-        write_run(out, {
-            "config.toml": to_toml(scene.model_dump()),
-            "result.json": result,
-            "surface.vtu": surface_writer,
-        }, overwrite=overwrite)
+        write_run(out, run_files(to_toml(scene.model_dump()), result, surface),
+                  overwrite=overwrite)
     except RunDirectoryExists as exc:
         _fail(str(exc))
     status = "converged" if result["converged"] else "NOT converged"
     parts = [f"{scene.model}: {status} in {result['iterations']} iterations",
-             f"{result['wall_seconds']:.1f} s", f"|F|inf = {result['force_norm_inf']:.2e}"]
+             f"{result['wall_seconds']:.1f} s",
+             f"|F|inf = {_fmt(result['force_norm_inf'], '.2e')}"]
     if "epsilon" in result:
-        parts.append(f"epsilon = {result['epsilon']:.4f}")
+        parts.append(f"epsilon = {_fmt(result['epsilon'], '.4f')}")
     if "centre_deflection" in result:
-        parts.append(f"w(0) = {result['centre_deflection']:.6g}")
+        parts.append(f"w(0) = {_fmt(result['centre_deflection'], '.6g')}")
     if "lifted_regions" in result:
         parts.append(f"lifted regions = {result['lifted_regions']}, "
-                     f"aperture = {result['aperture_deg']:.1f} deg")
+                     f"aperture = {_fmt(result['aperture_deg'], '.1f')} deg")
     typer.echo(", ".join(parts) + f" -> {out}")
+    if not result["converged"]:
+        typer.echo(f"not converged: {result['message']} (partial state in "
+                   f"{out}/surface.partial.vtu)", err=True)
     raise typer.Exit(EXIT_OK if result["converged"] else EXIT_NOT_CONVERGED)
 
 
@@ -179,36 +181,54 @@ def sweep(
                                  help="local:N | dask-local:N | dask:ADDRESS"),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="progress bar"),
 ):
-    """Run the cartesian product of scene overrides; skip finished points, retry failed.
+    """Run the cartesian product of scene overrides; skip finished points, retry the rest.
 
     Writes OUT/<hash>/ per point, OUT/<hash>.failed.json for a failed one, and the
-    table OUT/sweep.csv and OUT/sweep.nc.
+    table OUT/sweep.csv and OUT/sweep.nc. Exit 1 if a point failed or did not
+    converge; Ctrl-C stops the workers, keeps every finished point and exits 130.
     """
-    from compare.sweep import load_sweep, make_executor, run_sweep
+    import signal
 
-    try:
-        sw = load_sweep(sweep_file)
-        ex, close = make_executor(executor)
-    except ConfigError as exc:
-        _fail(str(exc))
+    from compare.sweep import load_sweep, make_executor, remove_temporaries, run_sweep
+
+    close = None
     bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(sw["points"]), desc="points", file=sys.stderr)
     try:
+        try:
+            sw = load_sweep(sweep_file)
+            ex, close = make_executor(executor)
+        except ConfigError as exc:
+            _fail(str(exc))
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(sw["points"]), desc="points", file=sys.stderr)
         res = run_sweep(sw, out, ex, (lambda s: bar.update(1)) if bar else None)
     except KeyboardInterrupt:
-        typer.echo("interrupted: finished points are kept; re-run to complete", err=True)
+        # a second Ctrl-C must not interrupt the clean-up with a traceback
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            if bar is not None:
+                bar.close()
+            if close is not None:
+                close(cancel=True)
+            if out.is_dir():
+                remove_temporaries(out)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        typer.echo("interrupted: finished points are kept; re-run to complete the rest",
+                   err=True)
         raise typer.Exit(130) from None
-    finally:
-        if bar is not None:
-            bar.close()
-        close()
+    if bar is not None:
+        bar.close()
+    close()
     failed = [s for s in res["statuses"] if s["status"] == "failed"]
+    unconv = [s for s in res["statuses"] if s["status"] == "not_converged"]
+    ran = res["submitted"] - len(failed) - len(unconv)
     typer.echo(f"{len(sw['points'])} points: {res['skipped']} already done, "
-               f"{res['submitted'] - len(failed)} run, {len(failed)} failed -> {out}/sweep.csv")
-    if failed:
+               f"{ran} run, {len(failed)} failed, {len(unconv)} not converged "
+               f"-> {out}/sweep.csv")
+    if failed or unconv:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 

@@ -59,6 +59,60 @@ def write_surface(path: Path, points, triangles, point_data: dict) -> None:
     meshio.write(str(path), mesh, file_format="vtu")
 
 
+SURFACE = "surface.vtu"
+PARTIAL_SURFACE = "surface.partial.vtu"
+NOT_CONVERGED = "NOT_CONVERGED"
+
+
+def run_files(config_text: str, result: dict, surface: dict) -> dict:
+    """The files of a run directory, for :func:`write_run`.
+
+    A converged run gets ``surface.vtu``. A run that did not converge keeps its
+    ``result.json`` (``converged: false``) but its surface goes to
+    ``surface.partial.vtu`` beside a ``NOT_CONVERGED`` marker holding the
+    solver's message, so that nothing reading ``surface.vtu`` mistakes it for
+    a finished result.
+
+    Parameters
+    ----------
+    config_text : str
+        The resolved scene as TOML.
+    result : dict
+        The JSON-ready result contract.
+    surface : dict
+        ``points``, ``triangles``, ``reference`` and optional ``point_data``.
+    """
+
+    def writer(path, s=surface):
+        write_surface(path, s["points"], s["triangles"],
+                      {"reference": s["reference"], **s.get("point_data", {})})
+
+    files = {"config.toml": config_text, "result.json": result}
+    if result.get("converged"):
+        files[SURFACE] = writer
+    else:
+        files[PARTIAL_SURFACE] = writer
+        files[NOT_CONVERGED] = f"{result.get('message') or 'not converged'}\n"
+    return files
+
+
+def is_finished(directory) -> bool:
+    """True when ``directory`` holds a finished (converged) run.
+
+    That is: ``result.json`` says ``converged: true``, ``surface.vtu`` and
+    ``config.toml`` are present, and there is no ``NOT_CONVERGED`` marker. An
+    unreadable ``result.json`` counts as unfinished.
+    """
+    d = Path(directory)
+    if (d / NOT_CONVERGED).exists() or not (d / SURFACE).exists() \
+            or not (d / "config.toml").exists():
+        return False
+    try:
+        return json.loads((d / "result.json").read_text()).get("converged") is True
+    except (OSError, ValueError):
+        return False
+
+
 class RunDirectoryExists(FileExistsError):
     pass
 

@@ -119,11 +119,17 @@ def plate_material(scene: Scene) -> dict:
     return dict(young_2d=float(y2d), poisson=float(nu), bending=float(D), gaussian=float(kg))
 
 
-def run_fem(scene: Scene, callback=None, mesh=None):
-    """Solve the scene on the FvK plate (gmsh mesh, P3/P2 x Morley).
+def solve_fem(scene: Scene, callback=None, mesh=None):
+    """Build the scene's plate and minimise it.
 
-    Returns the result contract and the deformed P1 surface (x + u, y + v, w) at
-    the mesh vertices. ``mesh`` replaces the scene's gmsh mesh (tests).
+    Returns
+    -------
+    res : OptimizeResult
+        :func:`fem.plate.solve_plate`'s result (``x``, ``plate``, energies, ...).
+    mat : dict
+        The plate material.
+    k_rim : float
+        The rim penalty stiffness used.
     """
     from fem.mesh import sheet_mesh
     from fem.plate import FvKPlate, PlateModel, solve_plate
@@ -155,6 +161,21 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     res = solve_plate(mesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
                       eig_check=R is not None, gtol=None, backend=scene.solver.backend,
                       plate=plate)
+    return res, mat, k_rim
+
+
+def run_fem(scene: Scene, callback=None, mesh=None):
+    """Solve the scene on the FvK plate (gmsh mesh, P3/P2 x Morley).
+
+    Returns the result contract and the deformed P1 surface (x + u, y + v, w) at
+    the mesh vertices. ``mesh`` replaces the scene's gmsh mesh (tests).
+    """
+    res, mat, k_rim = solve_fem(scene, callback, mesh)
+    R = scene.rim.radius if scene.rim.enabled else None
+    fs = scene.fem
+    mirror = fs.symmetry == "mirror"
+    eps = scene.push.deflection
+    mesh = res.plate.mesh
     plate = res.plate
     w = plate.deflection_at_vertices(res.x)
     u = plate.displacement_at_vertices(res.x)
@@ -259,7 +280,11 @@ def run_scene(scene: Scene, callback=None):
 
 def run_or_reuse(scene: Scene, directory, progress=None):
     """Solve ``scene`` into the run directory, or reuse it when it holds a
-    converged run of the same resolved config.
+    finished (converged) run of the same resolved config.
+
+    A run that did not converge is never reused: it is solved again, and if it
+    still does not converge it is written with ``surface.partial.vtu`` and the
+    ``NOT_CONVERGED`` marker (:func:`compare.output.run_files`).
 
     Returns
     -------
@@ -272,29 +297,22 @@ def run_or_reuse(scene: Scene, directory, progress=None):
     from pathlib import Path
 
     from compare.config import to_toml
-    from compare.output import provenance, write_run, write_surface
+    from compare.output import SURFACE, is_finished, provenance, run_files, write_run
 
     d = Path(directory)
     cfg = to_toml(scene.model_dump())
-    if (d / "result.json").exists() and (d / "config.toml").exists():
-        old = json.loads((d / "result.json").read_text())
-        if (d / "config.toml").read_text() == cfg and old.get("converged"):
-            import meshio
+    if is_finished(d) and (d / "config.toml").read_text() == cfg:
+        import meshio
 
-            m = meshio.read(d / "surface.vtu")
-            surf = dict(points=m.points, triangles=m.cells_dict["triangle"],
-                        reference=m.point_data["reference"])
-            return old, surf
+        old = json.loads((d / "result.json").read_text())
+        m = meshio.read(d / SURFACE)
+        surf = dict(points=m.points, triangles=m.cells_dict["triangle"],
+                    reference=m.point_data["reference"])
+        return old, surf
     result, surf = run_scene(scene, progress)
     result["provenance"] = provenance()
     result = json_ready(result)
-
-    def writer(path, s=surf):
-        write_surface(path, s["points"], s["triangles"],
-                      {"reference": s["reference"], **s.get("point_data", {})})
-
-    write_run(d, {"config.toml": cfg, "result.json": result, "surface.vtu": writer},
-              overwrite=True)
+    write_run(d, run_files(cfg, result, surf), overwrite=True)
     return result, surf
 
 
