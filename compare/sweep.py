@@ -11,10 +11,11 @@ Sweep file (contract)::
     model = ["lattice", "fem"]
 
 Each point runs in ``OUT/<hash>/`` where the hash is of its resolved config,
-written atomically; a re-run skips finished points and retries failed ones.
-A failed point is recorded in ``OUT/<hash>.failed.json`` and never stops the
-sweep. The gathered table is ``OUT/sweep.csv`` and ``OUT/sweep.nc`` (xarray,
-dims = the swept keys).
+written atomically; a re-run skips finished (converged) points and retries
+failed and non-converged ones. A failed point is recorded in
+``OUT/<hash>.failed.json``, a non-converged one keeps its run directory with
+the ``NOT_CONVERGED`` marker; neither stops the sweep. The gathered table is
+``OUT/sweep.csv`` and ``OUT/sweep.nc`` (xarray, dims = the swept keys).
 """
 
 from __future__ import annotations
@@ -22,12 +23,15 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import shutil
+import signal
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from compare.comparison import get_path
 from compare.config import PRESETS, ConfigError, load_scene, read_toml, to_toml
+from compare.output import NOT_CONVERGED, is_finished
 
 COLUMNS = [
     ("converged",), ("iterations",), ("wall_seconds",), ("force_norm_inf",), ("epsilon",),
@@ -94,7 +98,10 @@ def point_hash(scene) -> str:
 def run_point(scene_doc: dict, directory: str) -> dict:
     """Solve one point into ``directory`` (module level: picklable for any executor).
 
-    Returns a status dict; never raises for a solver or input failure.
+    Returns a status dict, ``status`` one of ``done``, ``not_converged`` (the run
+    directory is written with its ``NOT_CONVERGED`` marker) or ``failed`` (an
+    exception, recorded in ``<hash>.failed.json``); never raises for a solver or
+    input failure.
     """
     import os
 
@@ -110,25 +117,58 @@ def run_point(scene_doc: dict, directory: str) -> dict:
         result, _ = run_or_reuse(scene, d)
         if failed.exists():
             failed.unlink()
-        return dict(dir=str(d), status="done", converged=bool(result["converged"]))
+        ok = bool(result["converged"])
+        return dict(dir=str(d), status="done" if ok else "not_converged", converged=ok,
+                    message=result.get("message"))
     except Exception as exc:  # noqa: BLE001 - a failed point is recorded, never fatal
         failed.write_text(json.dumps(dict(error=repr(exc), traceback=traceback.format_exc()),
                                      indent=2) + "\n")
         return dict(dir=str(d), status="failed", error=repr(exc))
 
 
+def _ignore_sigint():
+    # pool workers share the terminal's process group: Ctrl-C is the parent's
+    # to handle (it stops them), not a KeyboardInterrupt traceback in each worker
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def make_executor(spec: str):
     """``local:N`` (process pool), ``dask-local:N`` (a LocalCluster) or ``dask:ADDRESS``.
 
-    Returns (executor, closer).
+    Returns
+    -------
+    executor : concurrent.futures.Executor
+    close : callable
+        ``close(cancel=False)``: wait for the submitted points and release the
+        workers; with ``cancel=True`` (Ctrl-C) drop the queued points and stop
+        the running ones at once (their temporaries are removed by
+        :func:`remove_temporaries`).
     """
     kind, _, arg = spec.partition(":")
     if kind == "local":
-        n = int(arg or 1)
+        try:
+            n = int(arg or 1)
+        except ValueError:
+            n = 0
         if n < 1:
-            raise ConfigError(f"--executor {spec!r}: N must be at least 1")
-        ex = ProcessPoolExecutor(max_workers=n)
-        return ex, ex.shutdown
+            raise ConfigError(f"--executor {spec!r}: N must be a whole number of at least 1")
+        ex = ProcessPoolExecutor(max_workers=n, initializer=_ignore_sigint)
+
+        def close_pool(cancel=False):
+            if cancel and hasattr(ex, "terminate_workers"):  # Python >= 3.14
+                ex.terminate_workers()
+            elif cancel:
+                # shutdown() forgets the workers, so take them first; the queued
+                # points would otherwise still run to the end before the exit
+                procs = list((getattr(ex, "_processes", None) or {}).values())
+                ex.shutdown(wait=False, cancel_futures=True)
+                for p in procs:
+                    p.terminate()
+                for p in procs:
+                    p.join()
+            ex.shutdown(wait=True)
+
+        return ex, close_pool
     if kind in ("dask-local", "dask"):
         try:
             from distributed import Client, LocalCluster
@@ -140,45 +180,84 @@ def make_executor(spec: str):
                                    processes=True, dashboard_address=None)
             client = Client(cluster)
 
-            def close():
+            def close_cluster(cancel=False):
+                if cancel:
+                    ex.shutdown(wait=False)  # cancels the submitted futures
                 client.close()
                 cluster.close()
+
+            close = close_cluster
         else:
             if not arg:
                 raise ConfigError("--executor dask:ADDRESS needs the scheduler address")
             client = Client(arg)
-            close = client.close
-        return client.get_executor(), close
+
+            def close_client(cancel=False):
+                if cancel:
+                    ex.shutdown(wait=False)
+                client.close()
+
+            close = close_client
+        ex = client.get_executor()
+        return ex, close
     raise ConfigError(f"--executor {spec!r}: expected local:N, dask-local:N or dask:ADDRESS")
 
 
-def run_sweep(sweep: dict, out: Path, executor: Executor, progress=None) -> dict:
-    """Submit every unfinished point, gather all finished ones into the table."""
-    import shutil
+def remove_temporaries(out: Path) -> list[Path]:
+    """Remove what a point or the table left half-written in ``out``.
 
+    These are the temporary run directories of :func:`compare.output.write_run`
+    (``.<hash>.tmp-*``, and ``.<hash>.old-*`` of a replaced run) and the
+    table's temporaries; never a result. Call it only when no point of ``out``
+    is running.
+    """
+    out = Path(out)
+    gone = []
+    for pattern in (".*.tmp-*", ".*.old-*", ".sweep.csv.tmp", ".sweep.nc.tmp"):
+        for stale in out.glob(pattern):
+            if stale.is_dir():
+                shutil.rmtree(stale, ignore_errors=True)
+            else:
+                stale.unlink(missing_ok=True)
+            gone.append(stale)
+    return gone
+
+
+def run_sweep(sweep: dict, out: Path, executor: Executor, progress=None) -> dict:
+    """Submit every unfinished point, gather all points into the table.
+
+    Finished (converged) points are skipped; failed, non-converged and missing
+    ones are submitted. On ``KeyboardInterrupt`` the submitted futures are
+    cancelled and the interrupt re-raised (the caller stops the executor).
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    # temporaries of points whose worker died mid-write: never results, remove
-    for stale in out.glob(".*.tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
+    # temporaries of points whose worker died mid-write: never results
+    remove_temporaries(out)
     jobs = {}
     skipped = 0
-    for params, scene in sweep["points"]:
-        d = out / point_hash(scene)
-        res = d / "result.json"
-        if res.exists() and json.loads(res.read_text()).get("converged"):
-            skipped += 1
-            continue
-        jobs[executor.submit(run_point, scene.model_dump(), str(d))] = params
-    statuses = []
-    for fut in as_completed(jobs):
-        try:
-            statuses.append(fut.result())
-        except Exception as exc:  # noqa: BLE001 - a killed worker loses only its point
-            statuses.append(dict(dir=None, status="failed", error=f"worker lost: {exc!r}",
-                                 params=jobs[fut]))
-        if progress is not None:
-            progress(statuses[-1])
+    try:
+        for params, scene in sweep["points"]:
+            d = out / point_hash(scene)
+            if is_finished(d):
+                skipped += 1
+                continue
+            jobs[executor.submit(run_point, scene.model_dump(), str(d))] = params
+        statuses = []
+        for fut in as_completed(jobs):
+            try:
+                statuses.append(fut.result())
+            except Exception as exc:  # noqa: BLE001 - a killed worker loses only its point
+                statuses.append(dict(dir=None, status="failed", error=f"worker lost: {exc!r}",
+                                     params=jobs[fut]))
+            if progress is not None:
+                progress(statuses[-1])
+    except KeyboardInterrupt:
+        for fut in jobs:
+            fut.cancel()
+        raise
+    # every submitted point has ended: what a killed one left half-written goes
+    remove_temporaries(out)
     table = gather(sweep, out)
     return dict(submitted=len(jobs), skipped=skipped, statuses=statuses, table=table)
 
@@ -193,13 +272,18 @@ def gather(sweep: dict, out: Path) -> list[dict]:
         res_path = out / h / "result.json"
         row = {k: v for k, v in params.items()}
         row["hash"] = h
+        if is_finished(out / h):
+            row["status"] = "done"
+        elif (out / f"{h}.failed.json").exists():
+            row["status"] = "failed"
+        elif (out / h / NOT_CONVERGED).exists() or res_path.exists():
+            row["status"] = "not_converged"
+        else:
+            row["status"] = "missing"
         if res_path.exists():
             res = json.loads(res_path.read_text())
-            row["status"] = "done"
             for path in COLUMNS:
                 row[".".join(path)] = get_path(res, path)
-        else:
-            row["status"] = "failed" if (out / f"{h}.failed.json").exists() else "missing"
         rows.append(row)
     cols = list(dict.fromkeys(k for r in rows for k in r))
     tmp = out / ".sweep.csv.tmp"

@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 
 from compare.cli import app
 from compare.config import ConfigError, load_scene
+from compare.output import is_finished
 
 runner = CliRunner()
 
@@ -32,6 +33,7 @@ def test_run_writes_the_contract(small_run):
     res, out = small_run
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in out.iterdir()) == ["config.toml", "result.json", "surface.vtu"]
+    assert is_finished(out)
     result = json.loads((out / "result.json").read_text())
     assert RESULT_KEYS <= set(result)
     assert PARAMETER_KEYS <= set(result["parameters"])
@@ -70,6 +72,14 @@ def test_not_converged_exits_1_and_still_writes(tmp_path):
     result = json.loads((out / "result.json").read_text())
     assert result["converged"] is False
     assert result["parameters"]["method"] == "cg"
+    # the partial state is kept, under names that cannot pass for a finished run
+    assert sorted(p.name for p in out.iterdir()) == [
+        "NOT_CONVERGED", "config.toml", "result.json", "surface.partial.vtu"]
+    assert (out / "NOT_CONVERGED").read_text() == result["message"] + "\n"
+    assert result["message"]
+    assert meshio.read(out / "surface.partial.vtu").points.shape == (331, 3)
+    assert f"not converged: {result['message']}" in res.output
+    assert not is_finished(out)
 
 
 BAD = [

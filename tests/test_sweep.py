@@ -135,3 +135,96 @@ def test_sigkilled_worker_loses_only_its_point(tmp_path, sweep_file, monkeypatch
     # the re-run completes exactly the missing points
     assert res["skipped"] == len(done) and res["submitted"] == 2 - len(done)
     assert all(r["status"] == "done" for r in gather(sw, out))
+
+
+def test_unconverged_point_is_not_taken_for_finished(tmp_path):
+    # Newton capped at 3 iterations cannot converge: the point keeps its partial run
+    # directory (marker, surface.partial.vtu), counts as not converged (exit 1)
+    # and is solved again by the re-run, while the converged point is skipped
+    p = tmp_path / "s.toml"
+    p.write_text(SWEEP.replace('"sheet.thickness" = [0.2, 0.1]', '"solver.maxiter" = [3, 500]'))
+    out = tmp_path / "out"
+    argv = ["sweep", str(p), "--out", str(out), "--executor", "local:2", "--no-progress"]
+    res = CliRunner().invoke(app, argv)
+    assert res.exit_code == 1, res.output
+    assert "2 points: 0 already done, 1 run, 0 failed, 1 not converged" in res.output
+    sw = load_sweep(p)
+    bad, good = (out / point_hash(scene) for _, scene in sw["points"])
+    assert (bad / "NOT_CONVERGED").exists() and (bad / "surface.partial.vtu").exists()
+    assert not (bad / "surface.vtu").exists()
+    assert json.loads((bad / "result.json").read_text())["converged"] is False
+    assert (good / "surface.vtu").exists() and not (good / "NOT_CONVERGED").exists()
+    assert [r["status"] for r in gather(sw, out)] == ["not_converged", "done"]
+    stamp = (good / "result.json").stat().st_mtime_ns
+    first = (bad / "result.json").stat().st_mtime_ns
+    res = CliRunner().invoke(app, argv)
+    assert res.exit_code == 1, res.output
+    assert "2 points: 1 already done, 0 run, 0 failed, 1 not converged" in res.output
+    assert (good / "result.json").stat().st_mtime_ns == stamp
+    assert (bad / "result.json").stat().st_mtime_ns != first  # solved again
+
+
+CTRL_C_SWEEP = """
+base = "small"
+[set]
+"rim.radius" = 8.0
+[grid]
+"sheet.size" = [12, 16]
+"sheet.thickness" = [0.2, 0.1]
+"""
+
+
+def test_ctrl_c_stops_cleanly_and_a_rerun_completes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from compare.output import is_finished
+
+    p = tmp_path / "s.toml"
+    p.write_text(CTRL_C_SWEEP)
+    out = tmp_path / "out"
+    sw = load_sweep(p)
+    dirs = [out / point_hash(scene) for _, scene in sw["points"]]
+    argv = [sys.executable, "-m", "compare.cli", "sweep", str(p), "--out", str(out),
+            "--executor", "local:2", "--no-progress"]
+    # a session of its own: the SIGINT goes to the whole process group, workers
+    # included, as a terminal's Ctrl-C does
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        while not any(is_finished(d) for d in dirs):
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "Traceback" not in stdout
+    assert stderr.strip() == "interrupted: finished points are kept; re-run to complete the rest"
+    # the workers were stopped with it: nothing of the process group is left
+    for _ in range(200):
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        raise AssertionError("sweep workers survived the Ctrl-C")
+    finished = [d for d in dirs if is_finished(d)]
+    assert 1 <= len(finished) < len(dirs)  # interrupted mid-sweep, one point done
+    assert [q.name for q in out.iterdir() if q.name.startswith(".")] == []  # no temporaries
+    # every other point is absent (a stopped worker leaves no half-written run)
+    assert all(not d.exists() for d in dirs if d not in finished)
+    stamps = {d: (d / "result.json").stat().st_mtime_ns for d in finished}
+    res = CliRunner().invoke(app, ["sweep", str(p), "--out", str(out), "--executor", "local:2",
+                                   "--no-progress"])
+    assert res.exit_code == 0, res.output
+    n = len(finished)
+    assert f"4 points: {n} already done, {4 - n} run, 0 failed" in res.output
+    assert {d: (d / "result.json").stat().st_mtime_ns for d in finished} == stamps
+    assert all(is_finished(d) for d in dirs)
