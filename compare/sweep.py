@@ -242,14 +242,18 @@ def run_sweep(sweep: dict, out: Path, executor: Executor, progress=None) -> dict
             if is_finished(d):
                 skipped += 1
                 continue
-            jobs[executor.submit(run_point, scene.model_dump(), str(d))] = params
+            jobs[executor.submit(run_point, scene.model_dump(), str(d))] = (params, d)
         statuses = []
         for fut in as_completed(jobs):
             try:
                 statuses.append(fut.result())
             except Exception as exc:  # noqa: BLE001 - a killed worker loses only its point
-                statuses.append(dict(dir=None, status="failed", error=f"worker lost: {exc!r}",
-                                     params=jobs[fut]))
+                params, d = jobs[fut]
+                error = f"worker lost: {exc!r}"
+                # the worker could not record it: the table must say failed, not missing
+                d.with_name(d.name + ".failed.json").write_text(
+                    json.dumps(dict(error=error, params=params), indent=2) + "\n")
+                statuses.append(dict(dir=str(d), status="failed", error=error, params=params))
             if progress is not None:
                 progress(statuses[-1])
     except KeyboardInterrupt:

@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 import compare.run
 from compare.cli import app
 from compare.config import ConfigError
+from compare.output import is_finished
 from compare.sweep import gather, load_sweep, point_hash, run_sweep
 
 SWEEP = """
@@ -228,3 +229,73 @@ def test_ctrl_c_stops_cleanly_and_a_rerun_completes(tmp_path):
     assert f"4 points: {n} already done, {4 - n} run, 0 failed" in res.output
     assert {d: (d / "result.json").stat().st_mtime_ns for d in finished} == stamps
     assert all(is_finished(d) for d in dirs)
+
+
+KILLER_PRELOAD = '''
+# dask worker preload: SIGKILL this worker in the middle of writing point {target},
+# once (the marker file records the first attempt)
+import os
+import signal
+from pathlib import Path
+
+import compare.output
+
+# dask may run a preload more than once in a process: wrap the real writer only
+_real = getattr(compare.output, "_real_write_surface", compare.output.write_surface)
+
+
+def _killer(path, *args, **kwargs):
+    if Path(path).parent.name.startswith(".{target}.tmp-") and not os.path.exists({marker!r}):
+        Path({marker!r}).write_text(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _real(path, *args, **kwargs)
+
+
+compare.output._real_write_surface = _real
+compare.output.write_surface = _killer
+'''
+
+
+@pytest.mark.parametrize("allowed_failures", [0, 3])
+def test_dask_sigkilled_worker_loses_only_its_point(tmp_path, sweep_file, allowed_failures):
+    pytest.importorskip("distributed")
+    import dask
+
+    sw = load_sweep(sweep_file)
+    dirs = {p["sheet.thickness"]: out_dir for p, scene in sw["points"]
+            for out_dir in [tmp_path / "out" / point_hash(scene)]}
+    victim = dirs[0.1]
+    marker = tmp_path / "killed"
+    preload = tmp_path / "killer_preload.py"
+    preload.write_text(KILLER_PRELOAD.format(target=victim.name, marker=str(marker)))
+    out = tmp_path / "out"
+    argv = ["sweep", str(sweep_file), "--out", str(out), "--executor", "dask-local:2",
+            "--no-progress"]
+    # the config reaches the spawned workers through their nannies; allowed-failures
+    # 0 makes the scheduler give the killed point up, 3 (dask's default) retries it
+    with dask.config.set({"distributed.worker.preload": [str(preload)],
+                          "distributed.scheduler.allowed-failures": allowed_failures}):
+        res = CliRunner().invoke(app, argv)
+    assert marker.exists(), res.output  # a worker really was killed mid-write
+    assert [q.name for q in out.iterdir() if q.name.startswith(".")] == []
+    finished = {d for d in dirs.values() if is_finished(d)}
+    if allowed_failures == 0:
+        # the killed point is lost, and recorded as failed (a point queued on the
+        # same worker may be lost with it); nothing half-written is left
+        assert res.exit_code == 1, res.output
+        assert victim not in finished and not victim.exists()
+        rows = {r["hash"]: r["status"] for r in gather(sw, out)}
+        assert rows[victim.name] == "failed"
+    else:
+        # dask re-ran the killed task on a (restarted) worker by itself
+        assert res.exit_code == 0, res.output
+        assert finished == set(dirs.values())
+    for d in finished:  # every finished point is intact
+        assert json.loads((d / "result.json").read_text())["converged"] is True
+    stamps = {d: (d / "result.json").stat().st_mtime_ns for d in finished}
+    res = CliRunner().invoke(app, argv)  # the preload is off: nothing is killed now
+    assert res.exit_code == 0, res.output
+    n = len(finished)
+    assert f"2 points: {n} already done, {2 - n} run, 0 failed" in res.output
+    assert {d: (d / "result.json").stat().st_mtime_ns for d in finished} == stamps
+    assert all(is_finished(d) for d in dirs.values())
