@@ -49,3 +49,47 @@ def test_fem_very_thin_sheet_fails_clearly(tmp_path):
         assert res.exit_code == 1
         assert r["message"].startswith("iteration limit reached") or "cannot" in r["message"]
         assert "NOT converged" in res.output
+
+
+def _deflection_mode_force(epsilon):
+    """Reaction force of the small scene held at ``epsilon`` in deflection mode.
+
+    Called directly (not through a scene) because the force-mode state may lie
+    beyond the scene validator's epsilon <= 0.25.
+    """
+    import lattice
+    from lattice.dcone import solve_dcone
+
+    sol = solve_dcone(lattice.hexagon(20), R=13.0, h=0.1, epsilon=epsilon)
+    assert sol.success, sol.message
+    return sol.push_force
+
+
+# Small scene (R_p = 20, R = 13, h = 0.1), measured in deflection mode: the reaction
+# F(eps) = 1.86e-3 (0.08), 2.88e-3 (0.11), 3.70e-3 (0.14), 4.46e-3 (0.17),
+# 5.05e-3 (0.20), 5.55e-3 (0.23), 5.82e-3 (0.25): rising, ever flatter. In force mode
+# F = 5.8e-3 gives eps = 0.248, 6.2e-3 eps = 0.288, 6.4e-3 eps = 0.322 (all one fold,
+# verified); at F = 6.6e-3 and 7e-3 no d-cone carries the push: the sheet snaps through
+# the rim (centre at z ~ 120 a) and Newton stops at its iteration limit.
+@pytest.mark.slow
+@pytest.mark.parametrize(("force", "maxiter"), [(5.8e-3, 500), (6.6e-3, 150)])
+def test_force_controlled_push_near_snap_through(tmp_path, force, maxiter):
+    res, r = _run(tmp_path, ["--preset", "small", "--set", f"push.force={force}",
+                             "--set", f"solver.maxiter={maxiter}"])
+    out = tmp_path / "run"
+    if res.exit_code == 0:
+        # a verified d-cone: equilibrium, a minimum, resting on the rim, one fold,
+        # and the same state as deflection mode at the measured epsilon
+        assert r["converged"] and r["push_mode"] == "force"
+        assert r["force_norm_inf"] <= r["parameters"]["gtol"]
+        assert min(r["hessian_lowest_eigenvalues"]) > -1e-10
+        assert r["lifted_regions"] == 1
+        assert r["min_rim_distance"] == pytest.approx(1.0, rel=0.05)
+        assert _deflection_mode_force(r["epsilon"]) == pytest.approx(force, rel=0.01)
+    else:
+        # no equilibrium: said so, and nothing that passes for a finished run
+        assert res.exit_code == 1, res.output
+        assert r["converged"] is False and r["message"]
+        assert (out / "NOT_CONVERGED").read_text().strip() == r["message"]
+        assert not (out / "surface.vtu").exists()
+        assert "NOT converged" in res.output
