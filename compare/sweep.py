@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import logging
 import shutil
 import signal
 import traceback
@@ -132,6 +133,26 @@ def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _workers_ignore_sigint(client) -> None:
+    """Make the LocalCluster's workers (also restarted ones) ignore SIGINT.
+
+    They share the terminal's process group; without this a Ctrl-C prints a
+    KeyboardInterrupt traceback from every worker while the sweep stops them.
+    """
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class IgnoreSigint(WorkerPlugin):
+        name = "dcone-ignore-sigint"
+
+        def setup(self, worker):
+            import threading
+
+            if threading.current_thread() is threading.main_thread():
+                _ignore_sigint()
+
+    client.register_plugin(IgnoreSigint())
+
+
 def make_executor(spec: str):
     """``local:N`` (process pool), ``dask-local:N`` (a LocalCluster) or ``dask:ADDRESS``.
 
@@ -179,9 +200,13 @@ def make_executor(spec: str):
             cluster = LocalCluster(n_workers=int(arg or 1), threads_per_worker=1,
                                    processes=True, dashboard_address=None)
             client = Client(cluster)
+            _workers_ignore_sigint(client)
 
             def close_cluster(cancel=False):
                 if cancel:
+                    # the scheduler's and nannies' warnings about the cancelled and
+                    # killed workers are expected after Ctrl-C, not news
+                    logging.getLogger("distributed").setLevel(logging.ERROR)
                     ex.shutdown(wait=False)  # cancels the submitted futures
                 client.close()
                 cluster.close()
