@@ -198,3 +198,134 @@ def band_integrals(deficit, reference, width: float = 1.0, r_max: float | None =
     cnt = np.bincount(j, minlength=nb)
     return [dict(j=int(b + 1), int_K=float(ik[b]), int_abs_K=float(ia[b]), vertices=int(cnt[b]))
             for b in range(nb) if cnt[b] > 0]
+
+
+# ---------------------------------------------------------------------------
+# Region integrals of a continuum K from the slope field on the region's boundary
+
+
+def gauss_map_area(slopes: np.ndarray) -> float:
+    """Signed area enclosed by the image of a closed curve under the slope map.
+
+    For a deflection w with continuous slope g = grad w, the area formula gives
+
+        int_Omega det(grad grad w) dA = 1/2 oint_{dOmega} (g_1 dg_2 - g_2 dg_1),
+
+    the signed area of the closed curve g(dOmega) (boundary counter-clockwise,
+    holes clockwise). Evaluated here by the shoelace formula on the sampled
+    image polygon: no second derivatives, no distributional terms, and exact
+    region boundaries instead of the staircase of a vertex or element selection.
+
+    Parameters
+    ----------
+    slopes : (n, 2) array
+        g at successive points of the closed boundary (first point not repeated).
+
+    Returns
+    -------
+    float
+        The integral of K over the region (dimensionless).
+    """
+    g1, g2 = np.asarray(slopes, dtype=float).T
+    # chords of the sampled image: relative error ~ (spacing / radius)^2 / 6
+    return float(0.5 * np.sum(g1 * np.roll(g2, -1) - g2 * np.roll(g1, -1)))
+
+
+def _clip_convex(loop: np.ndarray, clip: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman: the part of polygon ``loop`` inside convex CCW ``clip``."""
+    out = np.asarray(loop, dtype=float)
+    for i in range(len(clip)):
+        if not len(out):
+            break
+        a, e = clip[i], clip[(i + 1) % len(clip)] - clip[i]
+        side = e[0] * (out[:, 1] - a[1]) - e[1] * (out[:, 0] - a[0])  # >= 0 inside
+        nxt, s_n = np.roll(out, -1, axis=0), np.roll(side, -1)
+        inside, cross = side >= 0, (side >= 0) != (s_n >= 0)
+        t = np.divide(side, side - s_n, out=np.zeros_like(side), where=cross)
+        cand = np.stack([out, out + t[:, None] * (nxt - out)], axis=1)  # (n, 2, 2)
+        out = cand[np.stack([inside, cross], axis=1)]  # keeps the loop's order
+    return out
+
+
+def _resample(loop: np.ndarray, spacing: float) -> np.ndarray:
+    """Closed polyline ``loop`` with no segment longer than ``spacing``."""
+    nxt = np.roll(loop, -1, axis=0)
+    k = np.maximum(np.ceil(np.linalg.norm(nxt - loop, axis=1) / spacing), 1).astype(int)
+    idx = np.repeat(np.arange(len(loop)), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)) / k[idx]
+    return loop[idx] + t[:, None] * (nxt[idx] - loop[idx])
+
+
+def region_loops(r_range, theta_range=None, axis_deg: float = 0.0, outline=None,
+                 spacing: float = 0.05) -> list:
+    """Boundary loops of an annulus or annular sector, clipped to the sheet.
+
+    Parameters
+    ----------
+    r_range : (r1, r2)
+        Material radii; r2 may be inf (to the sheet's edge).
+    theta_range : (t1, t2), optional
+        Polar angles (rad) from the buckled axis ``axis_deg``; None: full annulus.
+    outline : (m, 2) array, optional
+        The sheet's outline, convex and counter-clockwise (default: unbounded).
+    spacing : float
+        Largest distance between boundary samples (a).
+
+    Returns
+    -------
+    list of (n, 2) arrays
+        Oriented loops (outer counter-clockwise, holes clockwise) whose images
+        under the slope map :func:`gauss_map_area` sums to the region's int K.
+    """
+    r1, r2 = float(r_range[0]), float(r_range[1])
+    rot = np.radians(axis_deg)
+    if outline is None and not np.isfinite(r2):
+        raise ValueError("an unbounded region needs the sheet outline")
+    big = 2.0 * np.max(np.linalg.norm(outline, axis=1)) if outline is not None else r2
+    r2c = min(r2, big)
+
+    def arc(r, t1, t2):
+        n = max(int(np.ceil(abs(t2 - t1) * r / spacing)), 8)
+        t = t1 + (t2 - t1) * np.arange(n) / n
+        return np.column_stack([r * np.cos(t + rot), r * np.sin(t + rot)])
+
+    if theta_range is None:
+        loops = [arc(r2c, 0.0, 2 * np.pi)]
+        if r1 > 0:
+            loops.append(arc(r1, 2 * np.pi, 0.0))  # hole: clockwise
+    else:
+        t1, t2 = theta_range
+        outer = arc(r2c, t1, t2)
+        inner = arc(r1, t2, t1) if r1 > 0 else np.zeros((1, 2))
+        loops = [np.concatenate([outer, [[r2c * np.cos(t2 + rot), r2c * np.sin(t2 + rot)]],
+                                 inner, [[r1 * np.cos(t1 + rot), r1 * np.sin(t1 + rot)]]])]
+    if outline is not None:
+        clip = np.asarray(outline, dtype=float)
+        loops = [_resample(c, spacing) for c in (_clip_convex(lp, clip) for lp in loops)
+                 if len(c) >= 3]
+    return loops
+
+
+def continuum_region_integral(slope, regions) -> np.ndarray:
+    """int_Omega K dA for each region, given by its boundary loops.
+
+    Parameters
+    ----------
+    slope : callable
+        (n, 2) material points -> (n, 2) slopes grad w; called once for all.
+    regions : list of lists of (n, 2) arrays
+        Each region's loops, as from :func:`region_loops`.
+
+    Returns
+    -------
+    (len(regions),) array
+        The integrals (:func:`gauss_map_area` summed over each region's loops).
+    """
+    loops = [lp for reg in regions for lp in reg]
+    if not loops:
+        return np.zeros(len(regions))
+    g = slope(np.concatenate(loops))
+    ends = np.cumsum([len(lp) for lp in loops])
+    areas = [gauss_map_area(part) for part in np.split(g, ends[:-1])]
+    counts = np.cumsum([0] + [len(reg) for reg in regions])
+    return np.array([sum(areas[counts[i]:counts[i + 1]]) for i in range(len(regions))])

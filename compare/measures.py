@@ -13,9 +13,11 @@ import numpy as np
 from compare.curvature import (
     angle_deficit,
     band_integrals,
+    continuum_region_integral,
     curvature_tensor,
     material_polar,
     region_integrals,
+    region_loops,
     triangle_areas,
     vertex_areas,
 )
@@ -201,32 +203,79 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
     )
 
 
-def continuum_region_integrals(reference, triangles, K_elem, R, axis_deg, band_width=1.0):
-    """The paper's region and band integrals of an element-wise continuum K field.
+def continuum_region_integrals(slope, R, axis_deg, outline, reference=None, triangles=None,
+                               abs_K=None, band_width=1.0, spacing=0.05):
+    """The paper's region and band integrals of a continuum K = det grad grad w.
 
-    ``K_elem`` (M,) is K per triangle (e.g. det grad grad w of a Morley field);
-    each triangle counts in the region of its material centroid.
+    ``int_K`` comes from the slope field on each region's exact boundary
+    (:func:`compare.curvature.gauss_map_area`); ``int_abs_K``, which has no
+    boundary form, sums per-triangle integrals ``abs_K`` by material centroid.
+
+    Parameters
+    ----------
+    slope : callable
+        (n, 2) material points -> (n, 2) slopes grad w.
+    R : float
+        Rim radius (regions scale with R / 38).
+    axis_deg : float
+        Buckled axis (material polar angle, degrees).
+    outline : (m, 2) array
+        The sheet's convex outline, counter-clockwise.
+    reference, triangles, abs_K : arrays, optional
+        Mesh (N, 2|3), (M, 3) and int |K| per triangle (M,).
+    band_width : float
+        Width of the bands A_j (a).
+    spacing : float
+        Boundary sampling distance (a).
+
+    Returns
+    -------
+    dict
+        ``sector_band``, ``core``, ``rim_region``, ``edge_region`` each
+        {``int_K``, ``int_abs_K``}; ``bands`` [{``j``, ``int_K``, ``int_abs_K``}]
+        out to the outline's inscribed radius; ``boundary_form`` = True.
+
+    Notes
+    -----
+    The lattice's deficits of boundary vertices also carry the change of the
+    free edge's geodesic curvature; the continuum int K over a region that meets
+    the edge (the sector band, the edge region) is the area part only.
     """
-    ref = np.asarray(reference, dtype=float)
-    tri = np.asarray(triangles)
     s = R / PAPER_R
-    kA = np.asarray(K_elem) * triangle_areas(ref, tri)
-    cen = ref[tri].mean(axis=1)
-    r, th = material_polar(cen, axis_deg)
+    outline = np.asarray(outline, dtype=float)
 
-    def region(r1, r2, sector=False):
-        sel = (r >= r1) & (r < r2)
+    def loops(r1, r2, sector=False):
+        th = (5 * np.pi / 6, 7 * np.pi / 6) if sector else None
+        return region_loops((r1, r2), th, axis_deg, outline, spacing)
+
+    if abs_K is not None:
+        cen = np.asarray(reference, dtype=float)[np.asarray(triangles)][..., :2].mean(axis=1)
+        rc, tc = material_polar(cen, axis_deg)
+        aK = np.asarray(abs_K, dtype=float)
+
+    def int_abs(r1, r2, sector=False):
+        if abs_K is None:
+            return None
+        sel = (rc >= r1) & (rc < r2)
         if sector:
-            sel &= np.abs(np.abs(th) - np.pi) <= np.pi / 6
-        return {"int_K": float(kA[sel].sum()), "int_abs_K": float(np.abs(kA[sel]).sum())}
+            sel &= np.abs(np.abs(tc) - np.pi) <= np.pi / 6
+        return float(aK[sel].sum())
 
-    j = np.floor(r / band_width).astype(int)
-    nb = j.max() + 1
-    ik = np.bincount(j, kA, minlength=nb)
-    ia = np.bincount(j, np.abs(kA), minlength=nb)
-    return dict(
-        sector_band=region(20 * s, 59 * s, True), core=region(0.0, 20 * s),
-        rim_region=region(20 * s, 50 * s), edge_region=region(50 * s, np.inf),
-        bands=[{"j": int(b + 1), "int_K": float(ik[b]), "int_abs_K": float(ia[b])}
-               for b in range(nb)],
-    )
+    # bands A_j = [(j - 1) w, j w) out to the inscribed radius: differences of disks
+    edge = np.roll(outline, -1, axis=0) - outline
+    inscribed = float(np.min(np.abs(edge[:, 0] * outline[:, 1] - edge[:, 1] * outline[:, 0])
+                             / np.linalg.norm(edge, axis=1)))
+    nb = int(np.floor(inscribed / band_width))
+    named = dict(sector_band=(20 * s, 59 * s, True), core=(0.0, 20 * s, False),
+                 rim_region=(20 * s, 50 * s, False), edge_region=(50 * s, np.inf, False))
+    shapes = [loops(*v) for v in named.values()] + \
+        [loops(0.0, j * band_width) for j in range(1, nb + 1)]
+    ik = continuum_region_integral(slope, shapes)
+    out = {k: {"int_K": float(ik[i]), "int_abs_K": int_abs(*v)}
+           for i, (k, v) in enumerate(named.items())}
+    disk = np.concatenate([[0.0], ik[len(named):]])
+    out["bands"] = [{"j": j, "int_K": float(disk[j] - disk[j - 1]),
+                     "int_abs_K": int_abs((j - 1) * band_width, j * band_width)}
+                    for j in range(1, nb + 1)]
+    out["boundary_form"] = True
+    return out

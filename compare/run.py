@@ -182,13 +182,18 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     ref = np.column_stack([mesh.points, np.zeros(len(mesh.points))])
     pts = np.column_stack([mesh.points + u, w])
     tri = mesh.triangles
-    K_elem = _element_hessian_K(plate, res.x)
+    from fem.curvature import slope_map_curvature
+
+    curv = slope_map_curvature(plate, res.x)
+    abs_K, K_vertex = curv["int_abs_K"], curv["K_vertex"]
+    K_morley = _element_hessian_K(plate, res.x)
     half = 2.0 if mirror else 1.0  # energies and the reaction of the full sheet
     if mirror:
         from fem.mesh import mirror_surface
 
-        ref, pts, tri, _ = mirror_surface(ref, pts, tri)
-        K_elem = np.concatenate([K_elem, K_elem])
+        ref, pts, tri, source = mirror_surface(ref, pts, tri)
+        abs_K, K_morley = np.concatenate([abs_K, abs_K]), np.concatenate([K_morley, K_morley])
+        K_vertex = K_vertex[source]
     result = dict(
         model="fem",
         converged=bool(res.success),
@@ -224,13 +229,18 @@ def run_fem(scene: Scene, callback=None, mesh=None):
                       curvature=meas["curvature"])
         point_data = dict(deficit=meas["fields"]["deficit"], K=meas["fields"]["K"])
     if R is not None and eps is not None:
+        from scipy.spatial import ConvexHull
+
         from compare.measures import continuum_region_integrals
 
+        outline = ref[ConvexHull(ref[:, :2]).vertices, :2]  # counter-clockwise
         result["curvature_continuum"] = continuum_region_integrals(
-            ref, tri, K_elem, R, meas["buckled_axis_deg"] or 0.0)
+            curv["slope"], R, meas["buckled_axis_deg"] or 0.0, outline, ref, tri, abs_K)
     cnt = np.bincount(tri.ravel(), minlength=len(ref))
-    point_data["K_hessian"] = np.bincount(tri.ravel(), np.repeat(K_elem, 3),
-                                          minlength=len(ref)) / np.maximum(cnt, 1)
+    # K = det grad g of the recovered slope (smooth), and Morley's raw det grad grad w
+    point_data["K_hessian"] = K_vertex
+    point_data["K_morley"] = np.bincount(tri.ravel(), np.repeat(K_morley, 3),
+                                         minlength=len(ref)) / np.maximum(cnt, 1)
     surface = dict(points=pts, triangles=tri, reference=ref, point_data=point_data)
     return result, surface
 
