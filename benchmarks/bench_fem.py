@@ -1,16 +1,24 @@
-"""FEM d-cone benchmark: the paper-equivalent scene per mesh size.
+"""FEM d-cone benchmark: band integrals against mesh size and wall time.
 
-Wall time, Newton iterations, dofs and the band integrals per mesh size, and
-their change against the finest mesh run (the mesh-converged reference is the
-finest size given). Writes ``OUT/fem.json``.
+The paper-equivalent scene (mirror half-sheet by default) is solved on a ladder
+of mesh sizes, each size started from the coarser ones (``fem.continuation``),
+so that every size lies on the same solution branch. Per size: wall time (with
+its continuation levels), Newton iterations, dofs, the region integrals of
+``curvature_continuum`` and the shape measures; the error of each against the
+finest size, relative to the region's int |K| (int K is a near-cancellation:
+|int K| / int |K| ~ 0.05-0.25, so its relative error is not a useful scale),
+with the observed convergence order where three sizes allow it.
 
-    python benchmarks/bench_fem.py --out benchmarks/results [--sizes 6 4 3]
+    python benchmarks/bench_fem.py --out benchmarks/results [--sizes 6 4 3 2 1.5]
+
+Writes ``OUT/fem.json``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -21,19 +29,60 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 KEYS = ("sector_band", "core", "rim_region", "edge_region")
 
 
+def errors_against(runs, ref):
+    """|x - x_ref| / int|K|_ref for int K and int |K| of every region."""
+    out = []
+    for r in runs:
+        e = {}
+        for k in KEYS:
+            scale = abs(ref["bands"][k]["int_abs_K"])
+            e[k] = {q: abs(r["bands"][k][q] - ref["bands"][k][q]) / scale
+                    for q in ("int_K", "int_abs_K")}
+        e["worst"] = max(max(v.values()) for k, v in e.items() if k in KEYS
+                         and k != "core")
+        out.append(e)
+    return out
+
+
+def observed_orders(three):
+    """Order p from three sizes h1 > h2 > h3: (h1^p - h2^p) / (h2^p - h3^p) = d12 / d23."""
+    from scipy.optimize import brentq
+
+    h = [r["mesh_size"] for r in three]
+    out = {}
+    for k in KEYS:
+        for q in ("int_K", "int_abs_K"):
+            v = [r["bands"][k][q] for r in three]
+            ratio = (v[0] - v[1]) / (v[1] - v[2]) if v[1] != v[2] else math.inf
+
+            def f(p, ratio=ratio):
+                return (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - ratio
+
+            try:
+                out[f"{k}.{q}"] = float(brentq(f, 0.05, 8.0))
+            except ValueError:  # no monotone convergence over these sizes
+                out[f"{k}.{q}"] = None
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
-    ap.add_argument("--sizes", type=float, nargs="+", default=[6.0, 4.0, 3.0])
+    ap.add_argument("--sizes", type=float, nargs="+", default=[6.0, 4.0, 3.0, 2.0, 1.5])
     ap.add_argument("--preset", default="paper")
+    ap.add_argument("--symmetry", default="mirror", choices=["mirror", "none"])
     args = ap.parse_args()
     from compare.config import load_scene
     from compare.output import provenance
     from compare.run import run_scene
 
+    sizes = sorted(args.sizes, reverse=True)
     runs = []
-    for size in args.sizes:
-        scene = load_scene(preset=args.preset, model="fem", overrides=[f"fem.mesh_size={size}"])
+    for i, size in enumerate(sizes):
+        cont = ",".join(str(s) for s in sizes[:i])
+        scene = load_scene(preset=args.preset, model="fem", overrides=[
+            f"fem.mesh_size={size}", f"fem.symmetry={args.symmetry}",
+            f"fem.continuation=[{cont}]"])
         t0 = time.perf_counter()
         try:
             result, _ = run_scene(scene)
@@ -41,25 +90,30 @@ def main():
             runs.append(dict(mesh_size=size, failed=repr(exc)))
             continue
         wall = time.perf_counter() - t0
-        c = result.get("curvature", {})
+        cc = result.get("curvature_continuum", {})
         runs.append(dict(
             mesh_size=size, wall_seconds=wall, iterations=result["iterations"],
-            dofs=result["counts"]["dofs"], vertices=result["counts"]["vertices"],
-            converged=result["converged"], lifted_regions=result.get("lifted_regions"),
+            continuation=result["continuation"], dofs=result["counts"]["dofs"],
+            converged=result["converged"], message=result["message"],
+            lifted_regions=result.get("lifted_regions"), aperture_deg=result.get("aperture_deg"),
             push_force=result["push_force"], profile_slope_OP=result.get("profile_slope_OP"),
-            bands={k: c[k] for k in KEYS if k in c}))
+            energy=result["energy"]["total"],
+            bands={k: cc[k] for k in KEYS if k in cc},
+            bands_deficit={k: result["curvature"][k] for k in KEYS}))
         print(f"size {size}: {wall:.1f} s, {result['iterations']} it, "
-              f"{result['counts']['dofs']} dofs, F = {result['push_force']:.5g}", flush=True)
+              f"{result['counts']['dofs']} dofs, F = {result['push_force']:.5g}, "
+              f"sector int K {cc['sector_band']['int_K']:.4e} "
+              f"int|K| {cc['sector_band']['int_abs_K']:.4e}", flush=True)
     ok = [r for r in runs if "failed" not in r and r["converged"]]
-    if ok:
-        ref = ok[-1]
-        for r in ok:
-            r["rel_change_vs_finest"] = {
-                k: {q: abs(r["bands"][k][q] / ref["bands"][k][q] - 1) for q in r["bands"][k]}
-                for k in r["bands"]}
+    if len(ok) >= 2:
+        for r, e in zip(ok, errors_against(ok, ok[-1]), strict=True):
+            r["error_vs_finest"] = e
+    if len(ok) >= 3:
+        ok[-1]["observed_orders"] = observed_orders(ok[-3:])
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "fem.json").write_text(json.dumps(dict(runs=runs, provenance=provenance()),
-                                                  indent=2) + "\n")
+    (args.out / "fem.json").write_text(json.dumps(dict(
+        scene=args.preset, symmetry=args.symmetry, runs=runs, provenance=provenance()),
+        indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -72,6 +72,8 @@ class Fem(_Strict):
     element: Literal["p3-morley", "p2-morley"] = "p3-morley"
     maxiter: int = Field(200, ge=1)
     symmetry: Literal["none", "mirror"] = "none"
+    continuation: list[float] = Field(
+        default_factory=list, description="coarser mesh sizes solved first, coarse to fine")
 
 
 class Rim(_Strict):
@@ -145,6 +147,12 @@ class Scene(_Strict):
                              f"sheet.size = {self.sheet.size!r} (at most half of it)")
         if self.fem.symmetry == "mirror" and self.push.deflection is None:
             raise ValueError("fem.symmetry = 'mirror' needs push.deflection (the d-cone scene)")
+        levels = list(self.fem.continuation) + [self.fem.mesh_size]
+        if any(not b < a for a, b in zip(levels, levels[1:], strict=False)) or levels[0] > \
+                self.sheet.size / 2:
+            raise ValueError(f"fem.continuation = {self.fem.continuation!r} must be mesh sizes "
+                             f"decreasing to fem.mesh_size = {self.fem.mesh_size!r}, each at "
+                             f"most half of sheet.size")
         d = self.push.deflection
         if d is not None and not 0 < d <= 0.25 and self.rim.enabled:
             raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25]")

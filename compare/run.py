@@ -129,38 +129,68 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
     mat : dict
         The plate material.
     k_rim : float
-        The rim penalty stiffness used.
+        The rim penalty stiffness used (on the final mesh).
+
+    With ``fem.continuation`` the coarser meshes are solved first, each started
+    from the previous solution (:func:`fem.points.transfer`); ``res.levels``
+    lists every level's mesh size, dofs, iterations and seconds.
     """
+    import time
+
     from fem.mesh import sheet_mesh
     from fem.plate import FvKPlate, PlateModel, solve_plate
+    from fem.points import transfer
 
     mat = plate_material(scene)
     R = scene.rim.radius if scene.rim.enabled else None
     fs = scene.fem
     mirror = fs.symmetry == "mirror"
-    if mesh is None:
-        mesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, fs.mesh_size,
-                          fs.rim_size, fs.core_size, half=mirror)
-    rim_len = fs.rim_size or fs.mesh_size / 3
-    k_rim = 0.0
-    if R is not None:
-        # penalty rule: 1e4 x the bending stiffness of one rim element, D / l^3
-        k_rim = 1e4 * mat["bending"] / rim_len**3 if scene.rim.stiffness == "auto" \
-            else float(scene.rim.stiffness)
     eps = scene.push.deflection
-    model = PlateModel(
-        **mat, edge_bending=scene.edge.bending, edge_inplane=scene.edge.inplane,
-        pressure=scene.load.pressure, force=scene.push.force,
-        deflection=None if eps is None else (eps * R if R is not None else eps),
-        rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
-    plate = FvKPlate(mesh, model)
-    x0 = None
-    if R is not None and eps is not None:
-        # with the mirror the fold lies on the symmetry line y = 0
-        x0 = _fem_developable_start(plate, scene, 0.0 if mirror else None)
-    res = solve_plate(mesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
-                      eig_check=R is not None, gtol=None, backend=scene.solver.backend,
-                      plate=plate)
+    levels = [] if mesh is not None else list(fs.continuation)
+    levels.append(fs.mesh_size)
+    history = []
+    res = plate = None
+    for level in levels:
+        # every level keeps the final mesh's grading (rim and core sizes relative
+        # to the bulk size) and its own penalty rule
+        ratio = level / fs.mesh_size
+        rim_len = (fs.rim_size or fs.mesh_size / 3) * ratio
+        t0 = time.perf_counter()
+        if mesh is None or level != fs.mesh_size:
+            lmesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, level,
+                               rim_len, (fs.core_size or fs.mesh_size / 3) * ratio,
+                               half=mirror)
+        else:
+            lmesh = mesh
+        k_rim = 0.0
+        if R is not None:
+            # penalty rule: 1e4 x the bending stiffness of one rim element, D / l^3
+            k_rim = 1e4 * mat["bending"] / rim_len**3 if scene.rim.stiffness == "auto" \
+                else float(scene.rim.stiffness)
+        model = PlateModel(
+            **mat, edge_bending=scene.edge.bending, edge_inplane=scene.edge.inplane,
+            pressure=scene.load.pressure, force=scene.push.force,
+            deflection=None if eps is None else (eps * R if R is not None else eps),
+            rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
+        new = FvKPlate(lmesh, model)
+        if plate is not None:
+            x0 = transfer(plate, res.x, new)
+        elif R is not None and eps is not None:
+            # with the mirror the fold lies on the symmetry line y = 0
+            x0 = _fem_developable_start(new, scene, 0.0 if mirror else None)
+        else:
+            x0 = None
+        plate = new
+        res = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
+                          eig_check=R is not None, gtol=None, backend=scene.solver.backend,
+                          plate=plate)
+        history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=int(res.nit),
+                            seconds=time.perf_counter() - t0, converged=bool(res.success)))
+        if not res.success:
+            if level != fs.mesh_size:
+                res.message = f"{res.message} (continuation level fem.mesh_size = {level!r})"
+            break
+    res.levels = history
     return res, mat, k_rim
 
 
@@ -198,7 +228,8 @@ def run_fem(scene: Scene, callback=None, mesh=None):
         model="fem",
         converged=bool(res.success),
         message=str(res.message),
-        iterations=int(res.nit),
+        iterations=int(sum(lv["iterations"] for lv in res.levels)),
+        continuation=res.levels,
         function_evaluations=int(res.nfev),
         hessian_evaluations=int(res.nhev),
         force_norm_inf=float(res.gradient_norm),

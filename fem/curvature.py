@@ -124,6 +124,8 @@ def slope_sampler(plate, x: np.ndarray, recovered=None):
     callable
         ``slope(points)`` with points (n, 2) -> (n, 2).
     """
+    from fem.points import point_values, triangle_finder
+
     gb, g = recovered_slope(plate, x) if recovered is None else recovered
     mirror = plate.mesh.symmetry_edges is not None and len(plate.mesh.symmetry_edges)
     finder = triangle_finder(plate.skmesh)
@@ -141,48 +143,3 @@ def slope_sampler(plate, x: np.ndarray, recovered=None):
 
     return slope
 
-
-def triangle_finder(skmesh):
-    """Point location on a triangle mesh: matplotlib's trapezoid map, O(log M) a point.
-
-    (scikit-fem's own finder tests every point against the union of all
-    candidate triangles: quadratic in the number of points.)
-    """
-    from matplotlib.tri import Triangulation
-
-    tri = Triangulation(skmesh.p[0], skmesh.p[1], skmesh.t.T)
-    return tri.get_trifinder()
-
-
-def point_values(basis, points: np.ndarray, finder=None) -> sp.coo_matrix:
-    """Sparse evaluation matrix of ``basis`` at ``points`` (2, n), as ``basis.probes``.
-
-    Rows are the components' values (component-major), columns the dofs.
-    Raises ValueError naming a point outside the mesh.
-    """
-    x = np.asarray(points, dtype=float)
-    finder = triangle_finder(basis.mesh) if finder is None else finder
-    cells = np.asarray(finder(x[0], x[1]), dtype=np.int64)
-    lost = np.flatnonzero(cells < 0)
-    if len(lost):
-        # points on the outline that round-off put outside: the nearest
-        # triangle, accepted only if the point is on it to round-off
-        from scipy.spatial import cKDTree
-
-        m = basis.mesh
-        cen = m.p[:, m.t].mean(axis=1).T
-        cand = cKDTree(cen).query(x[:, lost].T, k=min(6, m.t.shape[1]))[1].reshape(len(lost), -1)
-        for i, row in zip(lost, cand, strict=True):
-            X = basis.mapping.invF(x[:, [i]][:, :, None], tind=row)[:, :, 0]
-            bad = np.maximum.reduce([-X[0], -X[1], X[0] + X[1] - 1])
-            j = int(np.argmin(bad))
-            if bad[j] > 1e-6:
-                raise ValueError(f"point ({x[0, i]:.6g}, {x[1, i]:.6g}) is outside the mesh")
-            cells[i] = row[j]
-    local = basis.mapping.invF(x[:, :, np.newaxis], tind=cells)
-    phis = np.array([basis.elem.gbasis(basis.mapping, local, k, tind=cells)[0]
-                     for k in range(basis.Nbfun)]).ravel()
-    comp = int(np.prod(basis._base_tensor_order))
-    rows = np.tile(np.arange(comp * x.shape[1]), basis.Nbfun)
-    cols = basis.element_dofs[:, np.tile(cells, comp)].ravel()
-    return sp.coo_matrix((phis, (rows, cols)), shape=(comp * x.shape[1], basis.N))

@@ -31,6 +31,10 @@ from lattice.mesh import Lattice
 METHODS = ("newton", "cg", "lbfgs")
 
 
+THROUGH_RIM = 1.0  # force mode: a centre this far (x R) past the contact height went through
+LOST_CONTACT = 3.0  # a shortest rim distance beyond this x rim.distance is no contact
+
+
 def hinge_stiffness(h: float, k: float = 1.0, a: float = 1.0) -> float:
     """J = k h^2 / 8 (h in units of a), the inverse of the paper's h = a sqrt(8 J / k)."""
     return k * h * h / (8.0 * a * a) * a * a
@@ -403,6 +407,7 @@ def solve_dcone(
     calibrate = C_p is None
     cp = _estimate_C_p(J, eps_guess, R, a, rim_distance) if calibrate else float(C_p)
     history = []
+    through = [None]  # force mode: the deflection at which the sheet ran through the rim
     prev = None  # (centre height, measured epsilon) of the previous pass
     settled = False
     total = dict(nit=0, nfev=0, nhev=0)
@@ -416,7 +421,14 @@ def solve_dcone(
         energy = DconeEnergy(lattice, R, cp, k, J, a, force, xi, centre)
         u0 = x.reshape(-1)[energy.free]
 
-        def cb(info, outer=outer):
+        def cb(info, outer=outer, energy=energy, base=x, zcont=z_contact):
+            if force is not None and "x" in info:
+                # past snap-through the centre runs away through the rim: stop
+                # at once instead of spending the iteration limit on it
+                zc = energy.positions(info["x"], base)[lattice.centre, 2]
+                if (zc - zcont) / R > THROUGH_RIM:
+                    through[0] = float((zc - zcont) / R)
+                    return True
             if callback is not None:
                 return callback(dict(info, outer=outer))
 
@@ -459,6 +471,15 @@ def solve_dcone(
         if res.success:
             res.success = False
             res.message = f"outer iterations did not settle C_p / epsilon in {max_outer} passes"
+    contact = rim_contact(x, R, cp)
+    if through[0] is not None:
+        res.success = False
+        res.message = (f"the sheet was pushed through the rim (deflection {through[0]:.3g} R "
+                       f"> {THROUGH_RIM:g} R): push.force = {force!r} is past snap-through")
+    elif contact["min_distance"] > LOST_CONTACT * rim_distance:
+        res.success = False
+        res.message = (f"the sheet lost contact with the rim (shortest vertex-rim distance "
+                       f"{contact['min_distance']:.3g} a > {LOST_CONTACT:g} x rim.distance)")
     terms = energy.terms(x)
     grad_full = sum(v.gradient for v in terms.values())
     e = {name: float(t.energy) for name, t in terms.items()}

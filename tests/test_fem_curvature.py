@@ -7,9 +7,10 @@ import pytest
 
 from compare.curvature import continuum_region_integral, gauss_map_area, region_loops
 from compare.measures import continuum_region_integrals
-from fem.curvature import point_values, slope_map_curvature
+from fem.curvature import slope_map_curvature
 from fem.mesh import sheet_mesh
 from fem.plate import FvKPlate, PlateModel
+from fem.points import point_values
 
 HEX = 10.0 * np.column_stack([np.cos(np.radians(np.arange(6) * 60.0)),
                               np.sin(np.radians(np.arange(6) * 60.0))])

@@ -70,9 +70,10 @@ def _deflection_mode_force(epsilon):
 # 5.05e-3 (0.20), 5.55e-3 (0.23), 5.82e-3 (0.25): rising, ever flatter. In force mode
 # F = 5.8e-3 gives eps = 0.248, 6.2e-3 eps = 0.288, 6.4e-3 eps = 0.322 (all one fold,
 # verified); at F = 6.6e-3 and 7e-3 no d-cone carries the push: the sheet snaps through
-# the rim (centre at z ~ 120 a) and Newton stops at its iteration limit.
+# the rim (centre at z ~ 120 a); the solver stops once the centre is 1 R past the
+# contact height and says so.
 @pytest.mark.slow
-@pytest.mark.parametrize(("force", "maxiter"), [(5.8e-3, 500), (6.6e-3, 150)])
+@pytest.mark.parametrize(("force", "maxiter"), [(5.8e-3, 500), (6.6e-3, 500)])
 def test_force_controlled_push_near_snap_through(tmp_path, force, maxiter):
     res, r = _run(tmp_path, ["--preset", "small", "--set", f"push.force={force}",
                              "--set", f"solver.maxiter={maxiter}"])
@@ -93,3 +94,5 @@ def test_force_controlled_push_near_snap_through(tmp_path, force, maxiter):
         assert (out / "NOT_CONVERGED").read_text().strip() == r["message"]
         assert not (out / "surface.vtu").exists()
         assert "NOT converged" in res.output
+        assert r["message"].startswith("the sheet was pushed through the rim (deflection ")
+        assert r["message"].endswith(f"R): push.force = {force!r} is past snap-through")
