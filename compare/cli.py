@@ -187,23 +187,44 @@ def sweep(
     table OUT/sweep.csv and OUT/sweep.nc. Exit 1 if a point failed or did not
     converge; Ctrl-C stops the workers, keeps every finished point and exits 130.
     """
+    from compare.sweep import load_sweep, run_sweep
+
+    try:
+        sw = load_sweep(sweep_file)
+    except ConfigError as exc:
+        _fail(str(exc))
+    res = _on_executor(executor, out, len(sw["points"]) if progress else None,
+                       lambda ex, tick: run_sweep(sw, out, ex, tick))
+    failed = [s for s in res["statuses"] if s["status"] == "failed"]
+    unconv = [s for s in res["statuses"] if s["status"] == "not_converged"]
+    ran = res["submitted"] - len(failed) - len(unconv)
+    typer.echo(f"{len(sw['points'])} points: {res['skipped']} already done, "
+               f"{ran} run, {len(failed)} failed, {len(unconv)} not converged "
+               f"-> {out}/sweep.csv")
+    if failed or unconv:
+        raise typer.Exit(EXIT_NOT_CONVERGED)
+
+
+def _on_executor(spec: str, out: Path, total: int | None, job):
+    """Run ``job(executor, progress)`` on the executor ``spec`` with a progress bar
+    over ``total`` points; Ctrl-C stops the workers, removes temporaries under
+    ``out`` and exits 130 with one line."""
     import signal
 
-    from compare.sweep import load_sweep, make_executor, remove_temporaries, run_sweep
+    from compare.sweep import make_executor, remove_temporaries
 
     close = None
     bar = None
     try:
         try:
-            sw = load_sweep(sweep_file)
-            ex, close = make_executor(executor)
+            ex, close = make_executor(spec)
         except ConfigError as exc:
             _fail(str(exc))
-        if progress:
+        if total is not None:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(sw["points"]), desc="points", file=sys.stderr)
-        res = run_sweep(sw, out, ex, (lambda s: bar.update(1)) if bar else None)
+            bar = tqdm(total=total, desc="points", file=sys.stderr)
+        res = job(ex, (lambda s: bar.update(1)) if bar else None)
     except KeyboardInterrupt:
         # a second Ctrl-C must not interrupt the clean-up with a traceback
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -212,8 +233,9 @@ def sweep(
                 bar.close()
             if close is not None:
                 close(cancel=True)
-            if out.is_dir():
-                remove_temporaries(out)
+            for d in (out, out / "runs"):
+                if d.is_dir():
+                    remove_temporaries(d)
         finally:
             signal.signal(signal.SIGINT, previous)
         typer.echo("interrupted: finished points are kept; re-run to complete the rest",
@@ -222,13 +244,36 @@ def sweep(
     if bar is not None:
         bar.close()
     close()
-    failed = [s for s in res["statuses"] if s["status"] == "failed"]
-    unconv = [s for s in res["statuses"] if s["status"] == "not_converged"]
-    ran = res["submitted"] - len(failed) - len(unconv)
-    typer.echo(f"{len(sw['points'])} points: {res['skipped']} already done, "
-               f"{ran} run, {len(failed)} failed, {len(unconv)} not converged "
-               f"-> {out}/sweep.csv")
-    if failed or unconv:
+    return res
+
+
+@app.command()
+def scaling(
+    out: Path = typer.Option(..., "--out", help="directory for runs/, scaling.* and report.md"),
+    quick: bool = typer.Option(False, "--quick", help="the small scene, three h per model"),
+    executor: str = typer.Option("local:1", "--executor",
+                                 help="local:N | dask-local:N | dask:ADDRESS"),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="progress bar"),
+):
+    """Both models over the thickness; power-law fits with confidence intervals.
+
+    Lattice over the paper's h series, FEM over h/R = 1e-2 ... 1e-4 (mirror,
+    mesh continuation, rim and core sizes from the boundary-layer widths). Writes
+    OUT/runs/<hash>/ per point (reused on a re-run), OUT/scaling.json,
+    OUT/scaling.csv, OUT/scaling.png and OUT/report.md, which says which claim
+    about K_rim/K0 the data support. Exit 1 if a point failed or did not converge.
+    """
+    from compare.scaling import FULL, QUICK, run_scaling
+
+    spec = QUICK if quick else FULL
+    n = len(spec["lattice_h"]) + len(spec["fem_h_over_R"])
+    s = _on_executor(executor, out, n if progress else None,
+                     lambda ex, tick: run_scaling(out, ex, quick, tick))
+    for model, v in s["verdict"].items():
+        typer.echo(f"{model}: {v}")
+    bad = [r for r in s["rows"] if r["status"] != "done"]
+    typer.echo(f"{len(s['rows'])} points, {len(bad)} not done -> {out}/report.md")
+    if bad:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
 

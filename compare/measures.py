@@ -50,7 +50,8 @@ def profile_along(reference, deformed, direction_deg, half_width=0.5, r_min=0.0)
     return along[sel][order], np.hypot(x[:, 0], x[:, 1]), x[:, 2]
 
 
-def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -> dict:
+def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0,
+                   pointwise_K=None, lift=None) -> dict:
     """All curvature and shape measures of a solved d-cone.
 
     Parameters
@@ -63,6 +64,16 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
         Measured deflection (for K0).
     band_width : float
         Width of the bands A_j (the paper: one lattice spacing).
+    pointwise_K : (N,) array, optional
+        A pointwise K per vertex for K_rim, the radial profile and the negative
+        band (the FEM's continuum field: deficit / area is O(1) wrong pointwise
+        on irregular meshes); default deficit / vertex area. Region and band
+        integrals always use the deficits.
+    lift : float, optional
+        A rim azimuth is lifted where the gap exceeds the smallest gap by more
+        than ``lift``; default: gap > 1.5 x the smallest gap (the lattice, whose
+        stand-off is ~1 a: a lift of ~0.5 a). A penalty-contact plate touches the
+        rim with gap ~0 and needs the absolute form (0.5 a).
 
     Returns
     -------
@@ -75,11 +86,12 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
     x = np.asarray(deformed, dtype=float)
     tri = np.asarray(triangles)
     s = R / PAPER_R
-    lr = lifted_regions(ref, x, R)
+    gap_min = float(rim_gap(x, R).min())
+    lr = lifted_regions(ref, x, R, None if lift is None else gap_min + lift)
     axis = 0.0 if lr["axis_deg"] is None else lr["axis_deg"]
     deficit = angle_deficit(ref, x, tri)
     area = vertex_areas(ref, tri)
-    K = deficit / area
+    K = deficit / area if pointwise_K is None else np.asarray(pointwise_K, dtype=float)
     k0 = K0(epsilon, R)
     r, th = material_polar(ref, axis)
 
@@ -97,6 +109,11 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
     fit = r_op >= 0.1 * R
     slope, icpt = np.polyfit(rho_op[fit], z_op[fit], 1) if fit.sum() >= 3 else (np.nan, np.nan)
     resid = z_op - (slope * rho_op + icpt)
+    # core radius: where the fitted cone meets the rounded tip's height,
+    # r_core = |z_fit(0) - z(0)| / |slope| (the tip's rounding length)
+    z_tip = x[np.argmin(np.hypot(ref[:, 0], ref[:, 1])), 2]
+    core_radius = float(abs(icpt - z_tip) / abs(slope)) if np.isfinite(slope) and slope else \
+        float("nan")
 
     # contacting rim: per contact azimuth the vertex of smallest gap
     gap = rim_gap(x, R)
@@ -185,6 +202,9 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0) -
         bands=[{"j": d["j"], "int_K": d["int_K"], "int_abs_K": d["int_abs_K"]} for d in bands],
         Crr_over_Ctt_rim=crr_ctt,
         negative_band_width=neg_width,
+        core_radius=core_radius,
+        locality_sector=abs(sector["int_K"]) / sector["int_abs_K"] if sector["int_abs_K"] else
+        float("nan"),
         scheme1_vs_deficit=dict(
             core=agreement(jr < 20 * s), outside_core=agreement(jr >= 20 * s)),
         regions_scaled_by=s,

@@ -62,7 +62,7 @@ def run_lattice(scene: Scene, callback=None):
         function_evaluations=int(sol.nfev),
         hessian_evaluations=int(sol.nhev),
         outer_iterations=int(sol.outer_iterations),
-        wall_seconds=float(sol.wall_seconds),
+        solver_seconds=float(sol.wall_seconds),
         force_norm_inf=float(sol.force_norm_inf),
         energy=sol.energy,
         epsilon=float(sol.epsilon),
@@ -253,7 +253,8 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     if R is not None and eps is not None:
         z_contact = 0.0
         result["epsilon"] = float((res.centre_deflection - z_contact) / R)
-        meas = dcone_measures(ref, pts, tri, R, result["epsilon"])
+        meas = dcone_measures(ref, pts, tri, R, result["epsilon"], pointwise_K=K_vertex,
+                              lift=0.5 * scene.sheet.spacing)
         result.update(profile_slope_OP=meas["profile_slope_OP"],
                       lifted_regions=meas["lifted_regions"], aperture_deg=meas["aperture_deg"],
                       buckled_axis_deg=meas["buckled_axis_deg"], takeoff_deg=meas["takeoff_deg"],
@@ -311,12 +312,16 @@ def _element_hessian_K(plate, x):
 
 
 def run_scene(scene: Scene, callback=None):
-    """Dispatch on ``scene.model``."""
-    if scene.model == "lattice":
-        return run_lattice(scene, callback)
-    if scene.model == "fem":
-        return run_fem(scene, callback)
-    raise ValueError(f"model = {scene.model!r} is not available")
+    """Dispatch on ``scene.model``; ``wall_seconds`` is the whole run, measures included."""
+    import time
+
+    runners = dict(lattice=run_lattice, fem=run_fem)
+    if scene.model not in runners:
+        raise ValueError(f"model = {scene.model!r} is not available")
+    t0 = time.perf_counter()
+    result, surface = runners[scene.model](scene, callback)
+    result["wall_seconds"] = time.perf_counter() - t0
+    return result, surface
 
 
 def run_or_reuse(scene: Scene, directory, progress=None):
