@@ -1,10 +1,25 @@
 """Lattice against FEM on the small scene (R_p = 20, R = 13, h = 0.1, epsilon = 0.15).
 
-Tolerances are the measured differences at this resolution, rounded up (FEM mesh
-size 2 a; lattice a = 1 with its 1 a rim stand-off): push force 3.8 %, slope
-along OP 8.7 %, aperture 6.2 %, elastic energy 5 %. They are a regression
-guard for the comparison pipeline, not a convergence statement: the lattice at
-R_p = 20 is itself coarse (h/a = 0.1, R/a = 13).
+The FEM plate is the lattice-equivalent one with the lattice's Gaussian modulus
+(kappa_G = -4 kappa / 3), mirror half sheet. Measured differences (FEM - lattice)
+/ |lattice| at FEM mesh sizes 2 / 1 / 0.7 a (continuation from the coarser ones):
+
+    push force            -3.5 %  -3.6 %  -2.8 %
+    slope along OP        +3.7 %  +3.8 %  +3.5 %
+    aperture              -12 %   -14 %   -12 %
+    sector band int|K|    -7.3 %  -4.4 %  -2.9 %
+    sector band int K     -101 %  -30 %   -22 %   (|int K| / int|K| ~ 0.1: a cancellation)
+    K_rim / K0            -28 %   +20 %   +31 %   (not mesh-converged: the rim contact line)
+
+The tolerances below are these, rounded up. What remains at the finest mesh is
+the model difference, not FEM error: the lattice's 1 a rim stand-off and soft
+rim potential against the plate's penalty contact on the rim circle (the
+aperture), a · curvature ~ 0.1 in the core, and the lattice at R/a = 13 itself.
+With the continuum modulus kappa_G = -(1 - nu) kappa the free edge changes
+sign of curvature (the edge condition M_nn = 0 gives kappa_nn = -(1 + kappa_G/D)
+kappa_tt, so K_edge = -(1 + kappa_G / D) kappa_tt^2: negative for -(2/3) D,
+positive for the lattice's -(4/3) D) and the sector band's int|K| moves away
+from the lattice: +18 % / +23 % / +26 %.
 """
 
 import json
@@ -14,18 +29,29 @@ from typer.testing import CliRunner
 
 from compare.cli import app
 
+SMALL = ["--preset", "small", "--set", "fem.symmetry=mirror"]
+
+
+def _compare(out, *extra):
+    res = CliRunner().invoke(app, ["compare", *SMALL, *extra, "--out", str(out),
+                                   "--no-progress"])
+    assert res.exit_code == 0, res.output
+    return json.loads((out / "compare.json").read_text())
+
 
 @pytest.fixture(scope="module")
 def small_comparison(tmp_path_factory):
-    out = tmp_path_factory.mktemp("cmp") / "small"
-    res = CliRunner().invoke(app, ["compare", "--preset", "small", "--set", "fem.mesh_size=2.0",
-                                   "--out", str(out), "--no-progress"])
-    assert res.exit_code == 0, res.output
-    return out, json.loads((out / "compare.json").read_text())
+    base = tmp_path_factory.mktemp("cmp")
+    out = base / "matched"
+    cmp = _compare(out, "--set", "fem.mesh_size=2.0", "--set",
+                   "material.gaussian_modulus=lattice")
+    # the same scene with the continuum kappa_G (its own lattice run: ~6 s)
+    mis = _compare(base / "continuum", "--set", "fem.mesh_size=2.0")
+    return out, cmp, mis
 
 
 def test_compare_writes_both_runs_and_the_report(small_comparison):
-    out, cmp = small_comparison
+    out, cmp, _ = small_comparison
     for name in ("lattice/result.json", "fem/result.json", "compare.json", "report.md",
                  "profiles_OP.png", "bands.png", "density.png"):
         assert (out / name).exists(), name
@@ -35,12 +61,45 @@ def test_compare_writes_both_runs_and_the_report(small_comparison):
 
 
 def test_models_agree_on_the_small_scene(small_comparison):
-    _, cmp = small_comparison
+    _, cmp, _ = small_comparison
     m = cmp["measures"]
     assert m["lifted_regions"]["lattice"] == m["lifted_regions"]["fem"] == 1
     assert abs(m["epsilon"]["rel_diff"]) < 1e-3
-    assert abs(m["push_force"]["rel_diff"]) < 0.06
-    assert abs(m["profile_slope_OP"]["rel_diff"]) < 0.12
-    assert abs(m["aperture_deg"]["rel_diff"]) < 0.10
+    assert abs(m["push_force"]["rel_diff"]) < 0.05
+    assert abs(m["profile_slope_OP"]["rel_diff"]) < 0.06
+    assert abs(m["aperture_deg"]["rel_diff"]) < 0.16
+    assert abs(m["curvature.sector_band.int_abs_K"]["rel_diff"]) < 0.10
+    assert abs(m["curvature.K_rim_over_K0"]["rel_diff"]) < 0.40
+    assert m["curvature.K_rim_over_K0"]["fem"] < 0  # negative at the rim in both
     el = {k: m["energy.stretch"][k] + m["energy.bend"][k] for k in ("lattice", "fem")}
     assert el["fem"] == pytest.approx(el["lattice"], rel=0.08)
+
+
+def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
+    out, cmp, mis = small_comparison
+    # the free edge's Gaussian curvature changes sign with kappa_G (module doc)
+    matched = json.loads((out / "fem" / "result.json").read_text())
+    other = json.loads((out.parent / "continuum" / "fem" / "result.json").read_text())
+    assert matched["curvature_continuum"]["edge_region"]["int_K"] > 0
+    assert other["curvature_continuum"]["edge_region"]["int_K"] < 0
+    # and the sector band's int |K| leaves the lattice's
+    d_matched = cmp["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
+    d_other = mis["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
+    assert abs(d_matched) < 0.10 < 0.12 < d_other
+
+
+@pytest.mark.slow
+def test_agreement_tightens_with_the_fem_mesh(tmp_path):
+    diffs = []
+    for size, cont in ((2.0, "[]"), (1.0, "[2.0]"), (0.7, "[2.0, 1.0]")):
+        cmp = _compare(tmp_path / f"m{size}", "--set", f"fem.mesh_size={size}", "--set",
+                       f"fem.continuation={cont}", "--set",
+                       "material.gaussian_modulus=lattice")
+        m = cmp["measures"]
+        diffs.append({k: abs(m[k]["rel_diff"]) for k in (
+            "push_force", "curvature.sector_band.int_abs_K", "curvature.sector_band.int_K")})
+    for key in ("curvature.sector_band.int_abs_K", "curvature.sector_band.int_K"):
+        assert diffs[0][key] > diffs[1][key] > diffs[2][key], (key, diffs)
+    assert diffs[2]["push_force"] < diffs[0]["push_force"]
+    assert diffs[2]["curvature.sector_band.int_abs_K"] < 0.04
+    assert diffs[2]["curvature.sector_band.int_K"] < 0.30
