@@ -41,6 +41,7 @@ bench: $(STAMP)
 	MKL_NUM_THREADS=1 $(BIN)/dcone bench --quick --out benchmarks/results/work-precision-quick
 	MKL_NUM_THREADS=1 $(BIN)/python benchmarks/bench_lattice.py --out benchmarks/results --cg-maxiter 20000
 	MKL_NUM_THREADS=1 $(BIN)/python benchmarks/bench_fem.py --out benchmarks/results
+	MKL_NUM_THREADS=1 $(BIN)/python benchmarks/bench_growth.py --out benchmarks/results --sides 30 60 120
 
 clean:
 	rm -rf $(VENV) results build *.egg-info
