@@ -8,6 +8,8 @@ from compare.config import Scene
 from compare.measures import dcone_measures
 from compare.shape import cone_slope
 
+PENETRATION_LIMIT = 0.1  # FEM: rim penetration beyond this x h is a failed contact
+
 
 def run_lattice(scene: Scene, callback=None):
     """Solve the scene on the spring lattice.
@@ -212,6 +214,16 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     ref = np.column_stack([mesh.points, np.zeros(len(mesh.points))])
     pts = np.column_stack([mesh.points + u, w])
     tri = mesh.triangles
+    penetration = 0.0
+    if R is not None and len(mesh.rim_edges):
+        # unilateral contact: w <= rim height on the rim; a penalty too soft for
+        # the load lets the sheet through, which is a failure, not an answer
+        penetration = float(max(np.max(w[np.unique(mesh.rim_edges)]) - res.plate.model.rim_height,
+                                0.0))
+        if penetration > PENETRATION_LIMIT * scene.sheet.thickness and res.success:
+            res.success = False
+            res.message = (f"the rim penalty let the sheet through the rim (penetration "
+                           f"{penetration:.3g} a > {PENETRATION_LIMIT:g} h): raise rim.stiffness")
     from fem.curvature import slope_map_curvature
 
     curv = slope_map_curvature(plate, res.x)
@@ -238,6 +250,7 @@ def run_fem(scene: Scene, callback=None, mesh=None):
             push=res.energy["push"] + res.energy["pressure"],
             total=res.energy["total"]).items()},
         centre_deflection=res.centre_deflection,
+        rim_penetration=penetration,
         push_force=half * res.reaction if scene.push.force is None else float(scene.push.force),
         symmetry=fs.symmetry,
         hessian_lowest_eigenvalues=res.lowest_eigenvalues,

@@ -96,3 +96,16 @@ def test_force_controlled_push_near_snap_through(tmp_path, force, maxiter):
         assert "NOT converged" in res.output
         assert r["message"].startswith("the sheet was pushed through the rim (deflection ")
         assert r["message"].endswith(f"R): push.force = {force!r} is past snap-through")
+
+
+def test_fem_rim_penalty_that_lets_the_sheet_through_is_a_failure(tmp_path):
+    # rim.stiffness 1e-5 (auto would be ~1e-1 here): measured penetration 1.74 a
+    res, r = _run(tmp_path, ["--preset", "small", "--model", "fem", "--set",
+                             "fem.mesh_size=3.0", "--set", "fem.symmetry=mirror",
+                             "--set", "rim.stiffness=1e-5"])
+    assert res.exit_code == 1, res.output
+    assert r["converged"] is False and r["rim_penetration"] > 0.1 * 0.1
+    assert r["message"].startswith("the rim penalty let the sheet through the rim (penetration ")
+    assert r["message"].endswith("a > 0.1 h): raise rim.stiffness")
+    assert (tmp_path / "run" / "NOT_CONVERGED").exists()
+    assert not (tmp_path / "run" / "surface.vtu").exists()
