@@ -1,0 +1,84 @@
+"""The shared Newton minimiser's outcomes, each with its exact message."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from dcone.newton import newton_minimize
+
+
+def quartic(x, order=1):
+    # convex, minimum at x = 1: f = sum (x - 1)^4 / 4 + (x - 1)^2 / 2
+    d = x - 1.0
+    f = float(np.sum(d**4 / 4 + d**2 / 2))
+    g = d**3 + d
+    if order < 2:
+        return f, g
+    return f, g, sp.diags(3 * d**2 + 1.0).tocsr()
+
+
+def test_converges_to_the_minimum():
+    res = newton_minimize(quartic, np.full(5, 4.0), gtol=1e-12, eig_check=True, n_eig=2)
+    assert res.success and res.status == 0
+    assert res.message == "converged: ||g||_inf <= gtol at a minimum"
+    assert np.allclose(res.x, 1.0, atol=1e-12) and res.gradient_norm <= 1e-12
+    assert min(res.lowest_eigenvalues) == pytest.approx(1.0)
+
+
+def test_iteration_limit():
+    res = newton_minimize(quartic, np.full(5, 40.0), gtol=1e-14, maxiter=2, max_step=1.0)
+    assert not res.success and res.status == 1
+    assert res.message == "iteration limit reached (2 iterations)"
+
+
+def test_non_finite_energy_names_the_iteration():
+    calls = [0]
+
+    def fun(x, order=1):
+        # the model breaks down at the third Newton iterate (e.g. an overflow)
+        out = list(quartic(x, order))
+        if order == 2:
+            calls[0] += 1
+            if calls[0] == 3:
+                out[1] = np.full_like(out[1], np.nan)
+        return tuple(out)
+
+    res = newton_minimize(fun, np.full(3, 4.0), gtol=1e-12, max_step=0.3)
+    assert not res.success and res.status == 2
+    assert res.message == "non-finite energy or gradient at iteration 2"
+
+
+def test_line_search_that_cannot_descend():
+    x0 = np.full(3, 4.0)
+
+    def fun(x, order=1):
+        # any move costs a finite jump: no step, however short or shifted, descends
+        f, *rest = quartic(x, order)
+        return (f + (0.0 if np.array_equal(x, x0) else 1e6), *rest)
+
+    res = newton_minimize(fun, x0, gtol=1e-12)
+    assert not res.success and res.status == 3
+    assert res.message == "line search cannot descend at iteration 0"
+
+
+def saddle(x, order=1):
+    # f = x0^2 - x1^2 + x1^4: a saddle at the origin, minima at x1 = +-1/sqrt 2
+    f = float(x[0] ** 2 - x[1] ** 2 + x[1] ** 4)
+    g = np.array([2 * x[0], -2 * x[1] + 4 * x[1] ** 3])
+    if order < 2:
+        return f, g
+    return f, g, sp.csr_matrix(np.diag([2.0, -2.0 + 12 * x[1] ** 2]))
+
+
+def test_a_saddle_is_escaped_to_a_minimum():
+    res = newton_minimize(saddle, np.zeros(2), gtol=1e-10, eig_check=True, n_eig=1)
+    assert res.success and res.escapes >= 1
+    assert abs(res.x[1]) == pytest.approx(1 / np.sqrt(2), rel=1e-8)
+
+
+def test_a_saddle_that_may_not_be_escaped_is_not_converged():
+    res = newton_minimize(saddle, np.zeros(2), gtol=1e-10, eig_check=True, n_eig=1,
+                          max_escapes=0)
+    assert not res.success and res.status == 6
+    assert res.message == ("converged to a saddle point that could not be escaped "
+                           "(lowest eigenvalue -2.000e+00 after 0 escapes)")
