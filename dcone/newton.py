@@ -195,6 +195,8 @@ def newton_minimize(
             alpha = 1.0
             for _ in range(40):
                 xt = x + alpha * p
+                if np.array_equal(xt, x):
+                    break  # a step below round-off is no descent
                 ft, gt = fun(xt, 1)
                 nfev += 1
                 njev += 1
