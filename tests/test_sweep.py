@@ -193,8 +193,11 @@ def test_ctrl_c_stops_cleanly_and_a_rerun_completes(tmp_path):
             "--executor", "local:2", "--no-progress"]
     # a session of its own: the SIGINT goes to the whole process group, workers
     # included, as a terminal's Ctrl-C does
+    # SIGINT as a terminal delivers it, even when this suite runs as a background
+    # job (which inherits SIGINT ignored, POSIX)
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         while not any(is_finished(d) for d in dirs):
             assert proc.poll() is None, proc.communicate()
