@@ -98,6 +98,11 @@ BAD = [
      "fem.mesh_size = -1: Input should be greater than 0"),
     (["--model", "fem", "--set", "fem.mesh_size=15"], "fem.mesh_size = 15.0 is too coarse"),
     (["--model", "fem", "--set", "fem.element=p1"], "fem.element = 'p1': Input should be"),
+    (["--model", "fem", "--set", "fem.continuation=[2.0]"],
+     "fem.continuation = [2.0] must be mesh sizes decreasing to fem.mesh_size = 3.0"),
+    (["--model", "fem", "--set", "fem.continuation=[40.0]"],
+     "fem.continuation = [40.0] must be mesh sizes decreasing to fem.mesh_size = 3.0, each at "
+     "most half of sheet.size"),
     (["--model", "fem", "--set", "edge.bending=hinged"], "edge.bending = 'hinged': Input should"),
     (["--model", "shell"], "model = 'shell': Input should be 'lattice' or 'fem'"),
     (["--set", "push.xi=0"], "push.xi = 0: Input should be greater than 0"),
