@@ -34,7 +34,7 @@ def recovered_slope(plate, x: np.ndarray):
     Returns
     -------
     basis : skfem.Basis
-        The P2 vector basis of g (quadrature order 6).
+        The P2 vector basis of g, on the plate's quadrature (order 6 with P3, 4 with P2).
     g : (Ng,) array
         Its dofs.
     """
