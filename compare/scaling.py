@@ -121,22 +121,27 @@ def claim_verdict(fits: dict, rows: list) -> dict:
             out[model] = "too few converged points to fit"
             continue
         lo, hi = fit["exponent_ci"]
-        vals = [abs(r["K_rim_over_K0"]) for r in rows if r["model"] == model
-                and r.get("K_rim_over_K0") is not None and np.isfinite(r["K_rim_over_K0"])]
+        # the fitted points only: converged, one fold
+        used = sorted((r["h_over_R"], abs(r["K_rim_over_K0"])) for r in rows
+                      if r["model"] == model and r.get("status", "done") == "done"
+                      and r.get("lifted_regions", 1) == 1
+                      and r.get("K_rim_over_K0") is not None
+                      and np.isfinite(r["K_rim_over_K0"]))
+        span = (f"|K_rim|/K0 = {used[-1][1]:.3g} at h/R = {used[-1][0]:.3g} to "
+                f"{used[0][1]:.3g} at {used[0][0]:.3g}")
         rng = f"h/R in [{fit['x_range'][0]:.3g}, {fit['x_range'][1]:.3g}]"
         third = lo <= 1 / 3 <= hi
         flat = lo <= 0 <= hi
         if third and not flat:
             verdict = (f"supports |K_rim|/K0 ∝ (h/R)^(1/3) (Wang 2011) over {rng}: exponent "
-                       f"{fit['exponent']:.3f} [{lo:.3f}, {hi:.3f}]; no levelling towards 1 "
-                       f"(|K_rim|/K0 from {max(vals):.3g} to {min(vals):.3g})")
-        elif flat and min(vals) < 1.5:
+                       f"{fit['exponent']:.3f} [{lo:.3f}, {hi:.3f}] ({span})")
+        elif flat and min(v for _, v in used) < 1.5:
             verdict = (f"supports |K_rim|/K0 → 1 (Wang & Witten 2009) over {rng}: exponent "
-                       f"{fit['exponent']:.3f} [{lo:.3f}, {hi:.3f}] includes 0")
+                       f"{fit['exponent']:.3f} [{lo:.3f}, {hi:.3f}] includes 0 ({span})")
         else:
             verdict = (f"neither claim: exponent {fit['exponent']:.3f} [{lo:.3f}, {hi:.3f}] "
                        f"over {rng} (1/3 {'inside' if third else 'outside'}, 0 "
-                       f"{'inside' if flat else 'outside'} the interval)")
+                       f"{'inside' if flat else 'outside'} the interval; {span})")
         out[model] = verdict
     return out
 

@@ -37,15 +37,21 @@ def test_too_few_points_give_no_fit():
 
 def test_verdict_names_the_supported_claim():
     x = np.geomspace(1e-4, 1e-2, 6)
-    rows = [dict(model="lattice", K_rim_over_K0=-v) for v in 20 * x ** (1 / 3)] + \
-        [dict(model="fem", K_rim_over_K0=1.0 + 0.01 * (-1) ** i) for i in range(6)]
+    rows = [dict(model="lattice", h_over_R=t, K_rim_over_K0=-v)
+            for t, v in zip(x, 20 * x ** (1 / 3), strict=True)] + \
+        [dict(model="fem", h_over_R=x[i], K_rim_over_K0=1.0 + 0.01 * (-1) ** i)
+         for i in range(6)]
+    # a non-converged point is neither fitted nor quoted
+    rows.append(dict(model="lattice", h_over_R=1e-5, K_rim_over_K0=99.0,
+                     status="not_converged"))
     noisy = 20 * x ** (1 / 3) * np.exp(0.02 * np.sin(np.arange(6)))
     fits = {"lattice": {"K_rim_over_K0": power_law_fit(x, noisy)},
             "fem": {"K_rim_over_K0": power_law_fit(x, [r["K_rim_over_K0"]
-                                                        for r in rows[6:]])}}
+                                                        for r in rows[6:12]])}}
     v = claim_verdict(fits, rows)
     assert v["lattice"].startswith("supports |K_rim|/K0 ∝ (h/R)^(1/3) (Wang 2011)")
     assert v["fem"].startswith("supports |K_rim|/K0 → 1 (Wang & Witten 2009)")
+    assert "99" not in v["lattice"] and "at h/R = 0.01 to" in v["lattice"]
 
 
 def test_fem_element_sizes_follow_the_boundary_layers():
