@@ -240,7 +240,11 @@ def _plot(path: Path, summary: dict) -> None:
                 continue
             x = np.array([r["h_over_R"] for r in sel])
             y = np.abs([r[name] for r in sel])
-            ax.loglog(x, y, marker, label=model)
+            fitted = np.array([r.get("lifted_regions") == 1 for r in sel])
+            line = ax.loglog(x[fitted], y[fitted], marker, label=model)[0]
+            if (~fitted).any():  # more than one fold: shown, not fitted
+                ax.loglog(x[~fitted], y[~fitted], marker, mfc="none", color=line.get_color(),
+                          label=f"{model}, >1 fold (not fitted)")
             fit = summary["fits"][model].get(name)
             if fit:
                 xs = np.geomspace(*fit["x_range"], 50)
