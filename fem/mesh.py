@@ -46,6 +46,28 @@ class SheetMesh:
         return self.boundary_edges[np.array(keep, dtype=bool)]
 
 
+def _ignore_sigpipe() -> None:
+    """Undo gmsh.initialize()'s process-wide reset of SIGPIPE to its default.
+
+    Python runs with SIGPIPE ignored (a write to a closed pipe raises
+    BrokenPipeError). After gmsh.initialize() it terminates the process instead:
+    measured, a sweep whose worker was killed then died with the worker's pipe
+    (and `dcone ... | head` would too). The C-level call works from any thread.
+    """
+    import ctypes
+    import signal
+
+    if not hasattr(signal, "SIGPIPE"):
+        return
+    try:
+        libc = ctypes.CDLL(None)
+        libc.signal.restype = ctypes.c_void_p
+        libc.signal.argtypes = [ctypes.c_int, ctypes.c_void_p]
+        libc.signal(int(signal.SIGPIPE), ctypes.c_void_p(1))  # SIG_IGN
+    except (OSError, AttributeError):  # no C library to call: leave it
+        pass
+
+
 def _import_gmsh():
     try:
         import gmsh
@@ -103,6 +125,7 @@ def sheet_mesh(
     started = gmsh.isInitialized()
     if not started:
         gmsh.initialize(interruptible=False)
+        _ignore_sigpipe()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.option.setNumber("General.Verbosity", 0)

@@ -171,3 +171,17 @@ def test_no_membrane_locking_with_p3_and_the_p2_baseline_locks():
     assert max(p3) < 1e-10
     p2 = [_inextensible_fraction("p2-morley", s) for s in (0.2, 0.1)]
     assert p2[0] > 0.5 and p2[1] < p2[0] / 3  # locks, and only refinement cures it
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc (Linux)")
+def test_meshing_leaves_sigpipe_ignored():
+    # gmsh.initialize() resets SIGPIPE to "terminate"; a sweep whose worker died
+    # was then killed by the worker's broken pipe. Python's own disposition is kept.
+    def ignored():
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("SigIgn"):
+                return bool(int(line.split()[1], 16) >> 12 & 1)  # bit of signal 13
+
+    assert ignored()
+    sheet_mesh("disk", 1.0, None, 0.5)
+    assert ignored()
