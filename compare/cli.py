@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import typer
@@ -67,8 +66,8 @@ def run(
     is still written, with converged = false, beside surface.partial.vtu and a
     NOT_CONVERGED marker instead of surface.vtu), 2 on bad input (nothing written).
     """
-    from compare.output import RunDirectoryExists, provenance, run_files, write_run
-    from compare.run import json_ready, run_scene
+    from compare.output import RunDirectoryExists, run_files, write_run
+    from compare.run import run_record
 
     try:
         scene = load_scene(config, preset, set_, model)
@@ -77,14 +76,10 @@ def run(
     if out.exists() and not overwrite:
         _fail(f"output directory {str(out)!r} exists (use --overwrite)")
     bar = _Progress(progress)
-    t0 = time.perf_counter()
     try:
-        result, surface = run_scene(scene, bar)
+        result, surface = run_record(scene, bar)
     finally:
         bar.close()
-    result["wall_seconds"] = time.perf_counter() - t0
-    result["provenance"] = provenance()
-    result = json_ready(result)
     try:
         write_run(out, run_files(to_toml(scene.model_dump()), result, surface),
                   overwrite=overwrite)

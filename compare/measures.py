@@ -24,6 +24,13 @@ from compare.curvature import (
 from compare.shape import lifted_regions, rim_gap
 
 PAPER_R = 38.0  # the paper's regions below are given at R = 38 a
+SECTOR = (5 * np.pi / 6, 7 * np.pi / 6)  # around OP, 5 pi / 6 from the buckled axis
+
+
+def paper_regions(s: float) -> dict:
+    """The paper's regions scaled by s = R / 38: name -> (r_range, theta_range or None)."""
+    return dict(sector_band=((20 * s, 59 * s), SECTOR), core=((0.0, 20 * s), None),
+                rim_region=((20 * s, 50 * s), None), edge_region=((50 * s, np.inf), None))
 
 
 def K0(epsilon: float, R: float) -> float:
@@ -70,10 +77,9 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0,
         on irregular meshes); default deficit / vertex area. Region and band
         integrals always use the deficits.
     lift : float, optional
-        A rim azimuth is lifted where the gap exceeds the smallest gap by more
-        than ``lift``; default: gap > 1.5 x the smallest gap (the lattice, whose
-        stand-off is ~1 a: a lift of ~0.5 a). A penalty-contact plate touches the
-        rim with gap ~0 and needs the absolute form (0.5 a).
+        Absolute lift-off threshold above the smallest rim gap, for
+        :func:`compare.shape.lifted_regions` (default: its relative 1.5 x form,
+        the lattice's; a penalty-contact plate needs the absolute one, 0.5 a).
 
     Returns
     -------
@@ -86,8 +92,7 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0,
     x = np.asarray(deformed, dtype=float)
     tri = np.asarray(triangles)
     s = R / PAPER_R
-    gap_min = float(rim_gap(x, R).min())
-    lr = lifted_regions(ref, x, R, None if lift is None else gap_min + lift)
+    lr = lifted_regions(ref, x, R, lift=lift)
     axis = 0.0 if lr["axis_deg"] is None else lr["axis_deg"]
     deficit = angle_deficit(ref, x, tri)
     area = vertex_areas(ref, tri)
@@ -98,10 +103,10 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0,
     def pair(d):
         return {"int_K": d["int_K"], "int_abs_K": d["int_abs_K"]}
 
-    sector = region_integrals(deficit, ref, (20 * s, 59 * s), (5 * np.pi / 6, 7 * np.pi / 6), axis)
-    core = region_integrals(deficit, ref, (0.0, 20 * s))
-    rim_region = region_integrals(deficit, ref, (20 * s, 50 * s))
-    edge_region = region_integrals(deficit, ref, (50 * s, np.inf))
+    regions = {k: region_integrals(deficit, ref, rr, th, axis)
+               for k, (rr, th) in paper_regions(s).items()}
+    sector, core = regions["sector_band"], regions["core"]
+    rim_region, edge_region = regions["rim_region"], regions["edge_region"]
     bands = band_integrals(deficit, ref, band_width)
 
     # profile along OP, 5 pi / 6 from the buckled axis, and its straight-line fit
@@ -261,41 +266,30 @@ def continuum_region_integrals(slope, R, axis_deg, outline, reference=None, tria
     free edge's geodesic curvature; the continuum int K over a region that meets
     the edge (the sector band, the edge region) is the area part only.
     """
-    s = R / PAPER_R
     outline = np.asarray(outline, dtype=float)
-
-    def loops(r1, r2, sector=False):
-        th = (5 * np.pi / 6, 7 * np.pi / 6) if sector else None
-        return region_loops((r1, r2), th, axis_deg, outline, spacing)
-
-    if abs_K is not None:
-        cen = np.asarray(reference, dtype=float)[np.asarray(triangles)][..., :2].mean(axis=1)
-        rc, tc = material_polar(cen, axis_deg)
-        aK = np.asarray(abs_K, dtype=float)
-
-    def int_abs(r1, r2, sector=False):
-        if abs_K is None:
-            return None
-        sel = (rc >= r1) & (rc < r2)
-        if sector:
-            sel &= np.abs(np.abs(tc) - np.pi) <= np.pi / 6
-        return float(aK[sel].sum())
-
+    named = paper_regions(R / PAPER_R)
     # bands A_j = [(j - 1) w, j w) out to the inscribed radius: differences of disks
     edge = np.roll(outline, -1, axis=0) - outline
     inscribed = float(np.min(np.abs(edge[:, 0] * outline[:, 1] - edge[:, 1] * outline[:, 0])
                              / np.linalg.norm(edge, axis=1)))
     nb = int(np.floor(inscribed / band_width))
-    named = dict(sector_band=(20 * s, 59 * s, True), core=(0.0, 20 * s, False),
-                 rim_region=(20 * s, 50 * s, False), edge_region=(50 * s, np.inf, False))
-    shapes = [loops(*v) for v in named.values()] + \
-        [loops(0.0, j * band_width) for j in range(1, nb + 1)]
+    shapes = [region_loops(rr, th, axis_deg, outline, spacing) for rr, th in named.values()] + \
+        [region_loops((0.0, j * band_width), None, axis_deg, outline, spacing)
+         for j in range(1, nb + 1)]
     ik = continuum_region_integral(slope, shapes)
-    out = {k: {"int_K": float(ik[i]), "int_abs_K": int_abs(*v)}
-           for i, (k, v) in enumerate(named.items())}
     disk = np.concatenate([[0.0], ik[len(named):]])
+    if abs_K is None:
+        abs_region, abs_band = dict.fromkeys(named), {}
+    else:
+        # |K| per triangle, counted at its material centroid with the lattice's selections
+        cen = np.asarray(reference, dtype=float)[np.asarray(triangles)][..., :2].mean(axis=1)
+        abs_region = {k: region_integrals(abs_K, cen, rr, th, axis_deg)["int_K"]
+                      for k, (rr, th) in named.items()}
+        abs_band = {b["j"]: b["int_K"] for b in band_integrals(abs_K, cen, band_width)}
+    out = {k: {"int_K": float(ik[i]), "int_abs_K": abs_region[k]}
+           for i, k in enumerate(named)}
     out["bands"] = [{"j": j, "int_K": float(disk[j] - disk[j - 1]),
-                     "int_abs_K": int_abs((j - 1) * band_width, j * band_width)}
+                     "int_abs_K": abs_band.get(j, 0.0) if abs_K is not None else None}
                     for j in range(1, nb + 1)]
     out["boundary_form"] = True
     return out

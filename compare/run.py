@@ -337,6 +337,15 @@ def run_scene(scene: Scene, callback=None):
     return result, surface
 
 
+def run_record(scene: Scene, callback=None):
+    """:func:`run_scene` plus provenance, JSON-ready: what a run directory stores."""
+    from compare.output import provenance
+
+    result, surface = run_scene(scene, callback)
+    result["provenance"] = provenance()
+    return json_ready(result), surface
+
+
 def run_or_reuse(scene: Scene, directory, progress=None):
     """Solve ``scene`` into the run directory, or reuse it when it holds a
     finished (converged) run of the same resolved config.
@@ -356,7 +365,7 @@ def run_or_reuse(scene: Scene, directory, progress=None):
     from pathlib import Path
 
     from compare.config import to_toml
-    from compare.output import SURFACE, is_finished, provenance, run_files, write_run
+    from compare.output import SURFACE, is_finished, run_files, write_run
 
     d = Path(directory)
     cfg = to_toml(scene.model_dump())
@@ -368,9 +377,7 @@ def run_or_reuse(scene: Scene, directory, progress=None):
         surf = dict(points=m.points, triangles=m.cells_dict["triangle"],
                     reference=m.point_data["reference"])
         return old, surf
-    result, surf = run_scene(scene, progress)
-    result["provenance"] = provenance()
-    result = json_ready(result)
+    result, surf = run_record(scene, progress)
     write_run(d, run_files(cfg, result, surf), overwrite=True)
     return result, surf
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from compare.comparison import get_path
 from compare.config import load_scene
-from compare.sweep import point_hash
+from compare.sweep import point_hash, point_status
 
 MEASURES = {
     "K_rim_over_K0": ("curvature", "K_rim_over_K0"),
@@ -151,19 +151,17 @@ def collect(points: list, runs: Path) -> list[dict]:
     rows = []
     for params, scene in points:
         d = runs / point_hash(scene)
-        row = dict(params, hash=d.name, status="missing")
+        row = dict(params, hash=d.name, status=point_status(runs, d.name))
         res_path = d / "result.json"
         if res_path.exists():
             res = json.loads(res_path.read_text())
-            row["status"] = "done" if res.get("converged") else "not_converged"
             row["message"] = res.get("message")
             row["lifted_regions"] = res.get("lifted_regions")
             row["wall_seconds"] = res.get("wall_seconds")
             for name, path in MEASURES.items():
                 v = get_path(res, path)
                 row[name] = None if v is None else float(v)
-        elif d.with_name(d.name + ".failed.json").exists():
-            row["status"] = "failed"
+        elif row["status"] == "failed":
             row["message"] = json.loads(d.with_name(d.name + ".failed.json").read_text())[
                 "error"]
         rows.append(row)
@@ -206,19 +204,11 @@ def run_scaling(out: Path, executor, quick: bool = False, progress=None,
 
 def write_scaling(out: Path, summary: dict) -> None:
     """scaling.json, scaling.csv, scaling.png and report.md (each written atomically)."""
-    import csv
-
-    from compare.output import atomic_write_text
+    from compare.output import atomic_write_csv, atomic_write_text
 
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "scaling.json", json.dumps(summary, indent=2, default=str) + "\n")
-    cols = list(dict.fromkeys(k for r in summary["rows"] for k in r))
-    tmp = out / ".scaling.csv.tmp"
-    with tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols)
-        w.writeheader()
-        w.writerows(summary["rows"])
-    tmp.replace(out / "scaling.csv")
+    atomic_write_csv(out / "scaling.csv", summary["rows"])
     _plot(out / "scaling.png", summary)
     atomic_write_text(out / "report.md", _report(summary))
 

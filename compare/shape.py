@@ -24,15 +24,19 @@ def lifted_regions(
     contact_gap: float | None = None,
     band: float = 2.0,
     bins: int | None = None,
+    lift: float | None = None,
 ) -> dict:
     """Angular contact analysis along the rim.
 
     The material annulus ``|r - R| <= band`` is binned by the azimuth of the
     deformed positions; a bin touches the rim when its smallest gap is at most
     ``contact_gap`` (default 1.5 x the smallest gap of the sheet, i.e. 1.5 x the
-    rim stand-off). Runs of bins that do not touch are lifted regions. The
-    aperture of a region is its azimuthal extent seen from the axis, with the
-    take-off points found by linear interpolation of the gap profile.
+    rim stand-off), or, with ``lift``, at most the smallest gap + ``lift`` (the
+    absolute form for a penalty-contact plate, whose gap at the rim is ~0: the
+    relative one would read rim-node noise as lift-off). Runs of bins that do not
+    touch are lifted regions. The aperture of a region is its azimuthal extent
+    seen from the axis, with the take-off points found by linear interpolation
+    of the gap profile.
 
     Returns
     -------
@@ -57,7 +61,10 @@ def lifted_regions(
         good = np.isfinite(prof)
         idx = np.arange(bins)
         prof = np.interp(idx, idx[good], prof[good], period=bins)
-    thr = 1.5 * float(gap.min()) if contact_gap is None else float(contact_gap)
+    if contact_gap is not None:
+        thr = float(contact_gap)
+    else:
+        thr = 1.5 * float(gap.min()) if lift is None else float(gap.min()) + lift
     lifted = prof > thr
     width = 360.0 / bins
     if lifted.all() or not lifted.any():

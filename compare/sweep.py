@@ -291,9 +291,22 @@ def run_sweep(sweep: dict, out: Path, executor: Executor, progress=None) -> dict
     return dict(submitted=len(jobs), skipped=skipped, statuses=statuses, table=table)
 
 
+def point_status(out: Path, h: str) -> str:
+    """``done`` (finished), ``failed`` (``<hash>.failed.json``), ``not_converged``
+    (a run directory without a finished result) or ``missing``."""
+    d = Path(out) / h
+    if is_finished(d):
+        return "done"
+    if d.with_name(f"{h}.failed.json").exists():
+        return "failed"
+    if (d / NOT_CONVERGED).exists() or (d / "result.json").exists():
+        return "not_converged"
+    return "missing"
+
+
 def gather(sweep: dict, out: Path) -> list[dict]:
     """One row per point (swept keys, hash, status, result columns) -> sweep.csv, sweep.nc."""
-    import csv
+    from compare.output import atomic_write_csv
 
     rows = []
     for params, scene in sweep["points"]:
@@ -301,26 +314,13 @@ def gather(sweep: dict, out: Path) -> list[dict]:
         res_path = out / h / "result.json"
         row = {k: v for k, v in params.items()}
         row["hash"] = h
-        if is_finished(out / h):
-            row["status"] = "done"
-        elif (out / f"{h}.failed.json").exists():
-            row["status"] = "failed"
-        elif (out / h / NOT_CONVERGED).exists() or res_path.exists():
-            row["status"] = "not_converged"
-        else:
-            row["status"] = "missing"
+        row["status"] = point_status(out, h)
         if res_path.exists():
             res = json.loads(res_path.read_text())
             for path in COLUMNS:
                 row[".".join(path)] = get_path(res, path)
         rows.append(row)
-    cols = list(dict.fromkeys(k for r in rows for k in r))
-    tmp = out / ".sweep.csv.tmp"
-    with tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols)
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(out / "sweep.csv")
+    atomic_write_csv(out / "sweep.csv", rows)
     try:
         _write_netcdf(rows, sweep["keys"], out)
     except ImportError:

@@ -62,11 +62,10 @@ def recovered_slope(plate, x: np.ndarray):
     b = load.assemble(gb, s=wq)
     g = np.zeros(gb.N)
     free = np.ones(gb.N, dtype=bool)
-    sym = plate.mesh.symmetry_edges
-    if sym is not None and len(sym):
+    if plate.mesh.is_half:
         # mirror about y = 0: the normal slope g_2 vanishes on the line, as the
         # exact one does; unconstrained, the line would add a spurious Gauss-map area
-        sd = gb.get_dofs(plate._facets_of(sym))
+        sd = gb.get_dofs(plate.facets_of(plate.mesh.symmetry_edges))
         free[np.concatenate([sd.nodal["u^2"], sd.facet["u^2"]])] = False
     Mf = M[free][:, free]
     g[free] = factorize(Mf, require_pd=True).solve(b[free])
@@ -124,22 +123,14 @@ def slope_sampler(plate, x: np.ndarray, recovered=None):
     callable
         ``slope(points)`` with points (n, 2) -> (n, 2).
     """
-    from fem.points import point_values, triangle_finder
+    from fem.points import field_at
 
     gb, g = recovered_slope(plate, x) if recovered is None else recovered
-    mirror = plate.mesh.symmetry_edges is not None and len(plate.mesh.symmetry_edges)
-    finder = triangle_finder(plate.skmesh)
+    f = field_at(gb, g, plate.mesh.is_half)
 
     def slope(points):
-        p = np.array(points, dtype=float)
-        flip = p[:, 1] < 0 if mirror else np.zeros(len(p), dtype=bool)
-        p[flip, 1] *= -1
         # points on the outline: nudge inwards so the element finder sees them
-        p *= 1 - 1e-9
-        v = point_values(gb, p.T, finder) @ g
-        out = np.column_stack([v[: len(p)], v[len(p):]])
-        out[flip, 1] *= -1
-        return out
+        return f((1 - 1e-9) * np.asarray(points, dtype=float).T).T
 
     return slope
 

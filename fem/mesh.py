@@ -37,9 +37,14 @@ class SheetMesh:
     symmetry_edges: np.ndarray | None = None
 
     @property
+    def is_half(self) -> bool:
+        """True for a mirror half-sheet (edges on the symmetry line y = 0)."""
+        return self.symmetry_edges is not None and len(self.symmetry_edges) > 0
+
+    @property
     def outer_edges(self) -> np.ndarray:
         """Boundary edges off the mirror line (all boundary edges of a full sheet)."""
-        if self.symmetry_edges is None or not len(self.symmetry_edges):
+        if not self.is_half:
             return self.boundary_edges
         sym = {tuple(sorted(e)) for e in self.symmetry_edges}
         keep = [tuple(sorted(e)) not in sym for e in self.boundary_edges]

@@ -123,6 +123,7 @@ class FvKPlate:
         m = MeshTri(np.asarray(mesh.points, dtype=float).T.copy(),
                     np.asarray(mesh.triangles, dtype=np.int64).T.copy())
         self.skmesh = m
+        self._facet_index = None
         # a fresh element per mesh: Morley caches its basis on the instance
         elem = ElementVector(Lag()) * ElementTriMorley()
         self.basis = Basis(m, elem, intorder=intorder)
@@ -134,10 +135,9 @@ class FvKPlate:
         self.centre_w = int(self.w_nodal[self.centre])
         self.rim_basis = None
         if model.rim_radius is not None and len(mesh.rim_edges) and model.rim_stiffness > 0:
-            key = {tuple(sorted(e)): i for i, e in enumerate(m.facets.T)}
-            facets = np.array([key[tuple(sorted(e))] for e in mesh.rim_edges])
             self.rim_basis = FacetBasis(m, ElementVector(Lag()) * ElementTriMorley(),
-                                        facets=facets, intorder=intorder)
+                                        facets=self.facets_of(mesh.rim_edges),
+                                        intorder=intorder)
         self.fixed = self._fixed_dofs()
         self.free = np.setdiff1d(np.arange(self.N), self.fixed)
         self._forms()
@@ -148,13 +148,15 @@ class FvKPlate:
         self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
                                  model.kappa_g, model.pressure, mask)
 
-    def _facets_of(self, edges):
-        key = {tuple(sorted(e)): i for i, e in enumerate(self.skmesh.facets.T)}
-        return np.array([key[tuple(sorted(e))] for e in edges], dtype=np.int64)
+    def facets_of(self, edges) -> np.ndarray:
+        """scikit-fem facet indices of mesh ``edges`` (E, 2)."""
+        if self._facet_index is None:
+            self._facet_index = {tuple(sorted(e)): i for i, e in enumerate(self.skmesh.facets.T)}
+        return np.array([self._facet_index[tuple(sorted(e))] for e in edges], dtype=np.int64)
 
     def _fixed_dofs(self):
         b = self.basis
-        bf = self._facets_of(self.mesh.outer_edges)
+        bf = self.facets_of(self.mesh.outer_edges)
         bd = b.get_dofs(bf)
         fixed = []
         md = self.model
@@ -172,9 +174,9 @@ class FvKPlate:
             raise ValueError(
                 f"edge.bending must be 'free', 'clamped' or 'simply_supported', got "
                 f"{md.edge_bending!r}")
-        if self.mesh.symmetry_edges is not None and len(self.mesh.symmetry_edges):
+        if self.mesh.is_half:
             # mirror about y = 0: no normal displacement, no normal slope
-            sd = b.get_dofs(self._facets_of(self.mesh.symmetry_edges))
+            sd = b.get_dofs(self.facets_of(self.mesh.symmetry_edges))
             fixed += [sd.nodal["u^2^1"], sd.facet["u^2^1"], sd.facet["u_n^2"]]
         if md.deflection is not None:
             fixed.append([self.centre_w])

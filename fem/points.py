@@ -52,6 +52,32 @@ def point_values(basis, points: np.ndarray, finder=None) -> sp.coo_matrix:
     return sp.coo_matrix((phis, (rows, cols)), shape=(comp * x.shape[1], basis.N))
 
 
+def field_at(basis, dofs: np.ndarray, mirror: bool = False, finder=None):
+    """A callable evaluating a scalar or 2-vector field of ``basis`` at points.
+
+    On a mirror half-sheet (``mirror``) a point with y < 0 is read at its image,
+    and a vector field's second component changes sign there: the d-cone's w,
+    u_x and the slope's x-part are even in y, u_y and the slope's y-part odd.
+
+    Returns
+    -------
+    callable
+        ``f(points)``, points (2, n) -> values (components, n).
+    """
+    finder = triangle_finder(basis.mesh) if finder is None else finder
+
+    def f(points):
+        q = np.array(points, dtype=float)
+        flip = q[1] < 0 if mirror else np.zeros(q.shape[1], dtype=bool)
+        q[1, flip] *= -1
+        v = (point_values(basis, q, finder) @ dofs).reshape(-1, q.shape[1])
+        if len(v) == 2:
+            v[1, flip] *= -1
+        return v
+
+    return f
+
+
 def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:
     """A plate state carried onto another mesh of the same sheet (L2 projections).
 
@@ -72,20 +98,16 @@ def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:
     bu0, bw0 = plate_from.basis.split_bases()
     iu0, iw0 = plate_from.basis.split_indices()
     finder = triangle_finder(plate_from.skmesh)
-    mirror = plate_from.mesh.symmetry_edges is not None and len(plate_from.mesh.symmetry_edges)
+    mirror = plate_from.mesh.is_half
 
     def sample(basis, dofs, vector):
-        def f(p):
-            q = np.array(p, dtype=float).reshape(2, -1)
-            flip = q[1] < 0 if mirror else np.zeros(q.shape[1], dtype=bool)
-            q[1, flip] *= -1
-            v = point_values(basis, q, finder) @ dofs
-            if vector:
-                v = v.reshape(2, -1)
-                v[1, flip] *= -1  # v(x, -y) = -v(x, y) under the mirror
-                return v.reshape((2,) + np.shape(p)[1:])
-            return v.reshape(np.shape(p)[1:])
-        return f
+        f = field_at(basis, dofs, mirror, finder)
+
+        def at_quadrature(p):  # p (2, E, Q) -> (2, E, Q) or (E, Q)
+            v = f(np.reshape(p, (2, -1)))
+            return v.reshape(((2,) if vector else ()) + np.shape(p)[1:])
+
+        return at_quadrature
 
     bu1, bw1 = plate_to.basis.split_bases()
     iu1, iw1 = plate_to.basis.split_indices()

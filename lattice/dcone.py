@@ -486,7 +486,6 @@ def solve_dcone(
     e.setdefault("push", 0.0)
     e["total"] = float(sum(v for key, v in e.items() if key != "total"))
     push_force = float(grad_full[lattice.centre, 2]) if force is None else float(force)
-    contact = rim_contact(x, R, cp)
     eps_meas = (x[lattice.centre, 2] - contact["z_contact"]) / R
     return OptimizeResult(
         positions=x,
