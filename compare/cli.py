@@ -276,23 +276,34 @@ def scaling(
 def bench(
     out: Path = typer.Option(..., "--out", help="directory for bench.json and the plot"),
     quick: bool = typer.Option(False, "--quick", help="a 12-a sheet instead of the paper's"),
+    peers: bool | None = typer.Option(
+        None, "--peers/--no-peers",
+        help="also run LAMMPS (default: when the bench extra is installed)"),
 ):
     """Work-precision of the lattice minimisers: error against wall time per method.
 
     Writes OUT/bench.json (every run, converged or not, with times, iterations,
-    evaluations and errors against the tightest Newton solve) and
-    OUT/work_precision.png.
+    evaluations, the lowest Hessian eigenvalues and errors against the tightest
+    Newton solve; with LAMMPS also both codes' energies of one configuration)
+    and OUT/work_precision.png.
     """
     from compare.bench import work_precision
+    from compare.peer import lammps_available
 
-    s = work_precision(out, quick=quick)
+    if peers and not lammps_available():
+        _fail("--peers: LAMMPS is not installed (pip install 'dcone[bench]')")
+    s = work_precision(out, quick=quick, peers=peers)
+    if s["energy_check"]:
+        c = s["energy_check"]
+        typer.echo(f"same configuration: dcone {c['dcone']:.15e}, LAMMPS {c['lammps']:.15e} "
+                   f"(relative difference {c['relative_difference']:.1e})")
     for r in s["runs"]:
         if "failed" in r:
-            typer.echo(f"{r['method']:7s} gtol {r['gtol']:.0e}: failed {r['failed']}")
+            typer.echo(f"{r['method']:11s} gtol {r['gtol']:.0e}: failed {r['failed']}")
             continue
-        typer.echo(f"{r['method']:7s} gtol {r['gtol']:.0e}: {r['wall_seconds']:8.2f} s "
-                   f"{r['iterations']:7d} it  energy err {r.get('energy_error', float('nan')):.1e}"
-                   f"  converged {r['converged']}")
+        typer.echo(f"{r['method']:11s} gtol {r['gtol']:.0e}: {r['wall_seconds']:8.2f} s "
+                   f"{r['iterations'] or 0:7d} it  energy err "
+                   f"{r.get('energy_error', float('nan')):.1e}  converged {r['converged']}")
 
 
 @app.command()

@@ -74,6 +74,9 @@ class Fem(_Strict):
     symmetry: Literal["none", "mirror"] = "none"
     continuation: list[float] = Field(
         default_factory=list, description="coarser mesh sizes solved first, coarse to fine")
+    thickness_continuation: list[float] = Field(
+        default_factory=list,
+        description="thicker sheets solved first on the first mesh level, thick to thin")
 
 
 class Rim(_Strict):
@@ -153,6 +156,11 @@ class Scene(_Strict):
             raise ValueError(f"fem.continuation = {self.fem.continuation!r} must be mesh sizes "
                              f"decreasing to fem.mesh_size = {self.fem.mesh_size!r}, each at "
                              f"most half of sheet.size")
+        hs = list(self.fem.thickness_continuation) + [self.sheet.thickness]
+        if any(not b < a for a, b in zip(hs, hs[1:], strict=False)):
+            raise ValueError(f"fem.thickness_continuation = {self.fem.thickness_continuation!r} "
+                             f"must be thicknesses decreasing to sheet.thickness = "
+                             f"{self.sheet.thickness!r}")
         d = self.push.deflection
         if d is not None and not 0 < d <= 0.25 and self.rim.enabled:
             raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25]")

@@ -306,6 +306,41 @@ class FvKPlate:
 
         return fun
 
+    def relax_membrane(self, x: np.ndarray, backend: str = "auto") -> np.ndarray:
+        """The in-plane displacement that minimises the energy at fixed deflection.
+
+        The FvK stretching energy is quadratic in u at fixed w (the strain
+        sym grad u + grad w grad w / 2 is affine in u) and no other term depends
+        on u, so one Newton step on the free u dofs is exact:
+        u <- u - K_uu^{-1} g_u. A start built or transferred for w carries
+        membrane strain that a thin sheet pays ~ (R/h)^2 times more for than
+        bending; this removes the part of it that u can remove.
+
+        Parameters
+        ----------
+        x : (N,) array
+            State; its w dofs are kept.
+
+        Returns
+        -------
+        (N,) array
+        """
+        from dcone.linalg import factorize
+
+        is_u = np.ones(self.N, dtype=bool)
+        is_u[self.w_dofs] = False
+        sel = is_u[self.free]  # free u dofs, in the order of the free dofs
+        if not sel.any():
+            return np.array(x, dtype=float)
+        K = self.hessian(x)[sel][:, sel]
+        g = self.gradient(x)[self.free][sel]
+        # a tiny shift for a rigid in-plane mode a free edge may leave
+        shift = 1e-12 * max(float(np.max(np.abs(K.diagonal()))), 1e-300)
+        fac = factorize(K + shift * sp.identity(K.shape[0], format="csr"), backend=backend)
+        out = np.array(x, dtype=float)
+        out[self.free[sel]] -= fac.solve(g)
+        return out
+
     def initial(self) -> np.ndarray:
         x = np.zeros(self.N)
         if self.model.deflection is not None:

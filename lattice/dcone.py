@@ -135,6 +135,30 @@ class DconeEnergy:
         return fun
 
 
+def hessian_lowest_eigenvalues(energy: DconeEnergy, x: np.ndarray, n: int = 4,
+                               backend: str = "auto") -> np.ndarray:
+    """The ``n`` lowest eigenvalues of the energy Hessian on the free dofs at ``x``.
+
+    The test of a minimum for a configuration from any minimiser (ours or a
+    peer's): one near-zero value (rotation about the axis), the rest positive.
+
+    Parameters
+    ----------
+    energy : DconeEnergy
+    x : (N, 3) array
+        Positions (a); the fixed dofs are taken from it.
+
+    Returns
+    -------
+    (n,) array, ascending (k)
+    """
+    from dcone.linalg import lowest_eigenvalues
+
+    x = np.asarray(x, dtype=float)
+    H = energy.objective(x)(x.reshape(-1)[energy.free], 2)[2]
+    return lowest_eigenvalues(H, n, backend=backend)[0]
+
+
 def initial_state(
     lattice: Lattice,
     R: float,

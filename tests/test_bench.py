@@ -2,13 +2,14 @@
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from compare.cli import app
 
 
 def test_bench_quick(tmp_path):
-    res = CliRunner().invoke(app, ["bench", "--quick", "--out", str(tmp_path)])
+    res = CliRunner().invoke(app, ["bench", "--quick", "--no-peers", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
     s = json.loads((tmp_path / "bench.json").read_text())
     assert (tmp_path / "work_precision.png").stat().st_size > 1000
@@ -20,3 +21,26 @@ def test_bench_quick(tmp_path):
     assert newton[1]["energy_error"] < newton[0]["energy_error"]
     for r in s["runs"]:
         assert {"wall_seconds", "iterations", "function_evaluations", "converged"} <= set(r)
+    for r in s["runs"]:  # every run's minimum is checked, ours included
+        assert len(r["hessian_lowest_eigenvalues"]) == 4
+        assert r["converged"] <= r["at_minimum"]
+
+
+@pytest.mark.slow
+def test_bench_quick_with_lammps(tmp_path):
+    """With the peer: both codes' energies of the reference agree, every LAMMPS run is
+    listed, and its tightest hftn run reaches a minimum (measured 3.5 min in all)."""
+    from compare.peer import lammps_available
+
+    if not lammps_available():
+        pytest.skip("LAMMPS (the bench extra) is not installed")
+    res = CliRunner().invoke(app, ["bench", "--quick", "--peers", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    s = json.loads((tmp_path / "bench.json").read_text())
+    assert s["energy_check"]["relative_difference"] < 1e-13  # measured 1.1e-15
+    lmp = [r for r in s["runs"] if r["method"].startswith("lammps-")]
+    assert {r["method"] for r in lmp} == {"lammps-cg", "lammps-hftn", "lammps-fire"}
+    assert len(lmp) == 6
+    hftn = [r for r in lmp if r["method"] == "lammps-hftn"]
+    # measured: 1.2e-6 force, lowest eigenvalue +2.8e-9, energy error 1.3e-4
+    assert hftn[-1]["converged"] and hftn[-1]["energy_error"] < 1e-3

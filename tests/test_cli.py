@@ -103,6 +103,9 @@ BAD = [
     (["--model", "fem", "--set", "fem.continuation=[40.0]"],
      "fem.continuation = [40.0] must be mesh sizes decreasing to fem.mesh_size = 3.0, each at "
      "most half of sheet.size"),
+    (["--model", "fem", "--set", "fem.thickness_continuation=[0.05]"],
+     "fem.thickness_continuation = [0.05] must be thicknesses decreasing to sheet.thickness = "
+     "0.1"),
     (["--model", "fem", "--set", "edge.bending=hinged"], "edge.bending = 'hinged': Input should"),
     (["--model", "shell"], "model = 'shell': Input should be 'lattice' or 'fem'"),
     (["--set", "push.xi=0"], "push.xi = 0: Input should be greater than 0"),

@@ -76,3 +76,40 @@ def test_mirror_symmetry_on_the_same_mesh():
     assert el["m"] <= el["f"] * (1 + 1e-9)
     assert rm["push_force"] == pytest.approx(rf["push_force"], rel=0.06)
     assert rm["hessian_lowest_eigenvalues"][0] > 1e-9  # no rotation zero mode
+
+
+def test_relax_membrane_is_the_exact_in_plane_minimiser():
+    # stretching is quadratic in u at fixed w: one solve zeroes the u gradient
+    from compare.run import _fem_developable_start, plate_material
+    from fem.mesh import sheet_mesh
+    from fem.plate import FvKPlate, PlateModel
+
+    scene = load_scene(preset="small", model="fem")
+    R = scene.rim.radius
+    mesh = sheet_mesh("hexagon", 20.0, R, 3.0, 1.0, 1.0)
+    model = PlateModel(**plate_material(scene), deflection=0.15 * R, rim_radius=R,
+                       rim_stiffness=1.0)
+    plate = FvKPlate(mesh, model)
+    x0 = _fem_developable_start(plate, scene)
+    x1 = plate.relax_membrane(x0)
+    is_u = np.ones(plate.N, dtype=bool)
+    is_u[plate.w_dofs] = False
+    g0, g1 = plate.gradient(x0), plate.gradient(x1)
+    free_u = plate.free[is_u[plate.free]]
+    assert np.max(np.abs(g1[free_u])) < 1e-9 * np.max(np.abs(g0[free_u]))
+    np.testing.assert_array_equal(x1[plate.w_dofs], x0[plate.w_dofs])
+    e0, e1 = (sum(plate.energy_terms(x).values()) for x in (x0, x1))
+    assert e1 < e0
+
+
+def test_thickness_continuation_reaches_the_direct_minimum():
+    # the small scene at h = 0.1 directly and from h = 0.2: one minimum (the
+    # stages are listed with their thickness)
+    base = ["fem.mesh_size=2.0", "fem.symmetry='mirror'"]
+    direct, _ = run_scene(load_scene(preset="small", model="fem", overrides=base))
+    cont, _ = run_scene(load_scene(preset="small", model="fem", overrides=base + [
+        "fem.thickness_continuation=[0.2]"]))
+    assert direct["converged"] and cont["converged"], cont["message"]
+    assert [s["thickness"] for s in cont["continuation"]] == [0.2, 0.1]
+    assert cont["energy"]["total"] == pytest.approx(direct["energy"]["total"], rel=1e-7)
+    assert cont["push_force"] == pytest.approx(direct["push_force"], rel=1e-6)
