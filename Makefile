@@ -3,6 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 STAMP_TEST := $(VENV)/.installed-test
+STAMP_BENCH := $(VENV)/.installed-bench
 export OPENBLAS_NUM_THREADS ?= 1
 export OMP_NUM_THREADS ?= 1
 export MPLBACKEND ?= Agg
@@ -21,6 +22,10 @@ $(STAMP_TEST): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install -e '.[test]'
 	touch $@ $(STAMP)
 
+$(STAMP_BENCH): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -e '.[bench]'
+	touch $@ $(STAMP)
+
 demo: $(STAMP)
 	$(BIN)/dcone run --preset paper --out results/paper --overwrite
 	$(BIN)/dcone paper --quick --out results/paper-quick
@@ -37,7 +42,7 @@ test-all: $(STAMP_TEST)
 lint: $(STAMP_TEST)
 	$(BIN)/ruff check .
 
-bench: $(STAMP)
+bench: $(STAMP_BENCH)
 	MKL_NUM_THREADS=1 $(BIN)/dcone bench --quick --out benchmarks/results/work-precision-quick
 	MKL_NUM_THREADS=1 $(BIN)/python benchmarks/bench_lattice.py --out benchmarks/results --cg-maxiter 20000
 	MKL_NUM_THREADS=1 $(BIN)/python benchmarks/bench_fem.py --out benchmarks/results

@@ -202,8 +202,11 @@ def run_scaling(out: Path, executor, quick: bool = False, progress=None,
     if spec is None:
         spec = QUICK if quick else FULL
     points = scaling_points(spec)
+    # the costliest first (the thinnest FEM sheets, then the thinnest lattices):
+    # the pool is not left waiting on one long point at the end
+    order = sorted(points, key=lambda p: (p[0]["model"] != "fem", p[0]["h_over_R"]))
     sweep = dict(base=spec["preset"], set={}, grid={}, keys=["model", "h_over_R"],
-                 points=points)
+                 points=order)
     runs = Path(out) / "runs"
     run_sweep(sweep, runs, executor, progress)
     rows = collect(points, runs)
