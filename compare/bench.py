@@ -11,6 +11,19 @@ dofs (:func:`lattice.dcone.hessian_lowest_eigenvalues`, computed for every run,
 ours and LAMMPS'). Failed or unconverged runs are listed, not dropped. BLAS/MKL
 threads are pinned to 1 by the caller's environment (the Makefile) for timing.
 
+The FEM half (:func:`plate_work_precision`): the verification plates of radius
+R = 1 (D = 1, nu = 0.3) on a ladder of mesh sizes with ratio sqrt(2), for each
+element (P3 x Morley, P2 x Morley) — linear, clamped and simply supported,
+under a centre point force and a uniform pressure (closed forms, Timoshenko &
+Woinowsky-Krieger), and large deflection (h/R = 0.01, clamped, immovable) under
+q = 1 and F = 1 against the independent axisymmetric FvK solution
+(:mod:`fem.axisymmetric`). Per run the wall time (plate set-up and Newton; the
+mesh excluded), dofs, iterations, the centre deflection w0 and the energy; per
+case and element the Richardson-extrapolated w0 from the three finest meshes
+(w_i = w_R + C h_i^p solved for w_R, C, p with h_i = sqrt(area / triangles)),
+its own precision (the floor: |w_R − w_R'|, w_R' from the three meshes before)
+and the observed orders against the independent reference.
+
 Every run solves one problem: the reference's calibrated rim strength C_p; our
 methods run the full solver (centre height adjusted to the measured epsilon),
 LAMMPS holds the centre at the reference's final height (the problem of the
@@ -20,6 +33,7 @@ reference's last pass) from the same developable start.
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -164,6 +178,201 @@ def work_precision(out: Path, quick: bool = False, methods=("newton", "lbfgs", "
     (out / "bench.json").write_text(json.dumps(summary, indent=2) + "\n")
     _plot(runs, out / "work_precision.png")
     return summary
+
+
+PLATE_R, PLATE_D, PLATE_NU = 1.0, 1.0, 0.3  # radius, bending modulus, Poisson
+H_PLATE = 0.01
+Y_LARGE = 12 * (1 - PLATE_NU**2) * PLATE_D / H_PLATE**2
+PLATE_SIZES = [round(0.2 / 2 ** (k / 2), 4) for k in range(7)]  # 0.2 ... 0.025, ratio sqrt 2
+PLATE_SIZES_QUICK = PLATE_SIZES[:4]  # 0.2 ... 0.0707: Richardson and its floor
+PLATE_ELEMENTS = ["p3-morley", "p2-morley"]
+
+
+def plate_cases():
+    """name -> (PlateModel kwargs, independent reference w0, kind)."""
+    from fem.axisymmetric import centre_deflection
+
+    R, D, nu = PLATE_R, PLATE_D, PLATE_NU
+    lin = dict(young_2d=1e-6, poisson=nu, bending=D, edge_inplane="immovable")
+    big = dict(young_2d=Y_LARGE, poisson=nu, bending=D, edge_inplane="immovable",
+               edge_bending="clamped")
+    ss = "simply_supported"
+    return {
+        "linear clamped, point force": (
+            dict(lin, edge_bending="clamped", force=1.0), R**2 / (16 * math.pi * D),
+            "closed form"),
+        "linear simply supported, point force": (
+            dict(lin, edge_bending=ss, force=1.0),
+            R**2 * (3 + nu) / (16 * math.pi * D * (1 + nu)), "closed form"),
+        "linear clamped, pressure": (
+            dict(lin, edge_bending="clamped", pressure=1.0), R**4 / (64 * D), "closed form"),
+        "linear simply supported, pressure": (
+            dict(lin, edge_bending=ss, pressure=1.0),
+            R**4 * (5 + nu) / (64 * D * (1 + nu)), "closed form"),
+        "large deflection clamped, pressure q = 1": (
+            dict(big, pressure=1.0), centre_deflection(R, D, Y_LARGE, nu, q=1.0), "solve_bvp"),
+        "large deflection clamped, point force F = 1": (
+            dict(big, force=1.0), centre_deflection(R, D, Y_LARGE, nu, F=1.0), "solve_bvp"),
+    }
+
+
+def richardson(values, h):
+    """Richardson extrapolation from the last three (value, mesh size) pairs.
+
+    Solves w_i = w_R + C h_i^p for (w_R, C, p) on the last three points (any
+    ratios of h); returns (w_R, p), or (None, None) when the differences are
+    not monotone (no asymptotic regime) or p is outside (0.1, 8).
+    """
+    from scipy.optimize import brentq
+
+    if len(values) < 3:
+        return None, None
+    (w1, w2, w3), (h1, h2, h3) = values[-3:], h[-3:]
+    if (w1 - w2) * (w2 - w3) <= 0:
+        return None, None
+    target = (w1 - w2) / (w2 - w3)
+
+    def gap(p):
+        return (h1**p - h2**p) / (h2**p - h3**p) - target
+
+    try:
+        p = brentq(gap, 0.1, 8.0)
+    except ValueError:
+        return None, None
+    c = (w2 - w3) / (h2**p - h3**p)
+    return w3 - c * h3**p, p
+
+
+def plate_work_precision(sizes=None, elements=None) -> list:
+    """Every plate case x element x mesh size (see the module docstring)."""
+    from fem.mesh import sheet_mesh
+    from fem.plate import FvKPlate, PlateModel, solve_plate
+
+    sizes = list(PLATE_SIZES if sizes is None else sizes)
+    elements = list(PLATE_ELEMENTS if elements is None else elements)
+    meshes = {s: sheet_mesh("disk", PLATE_R, None, s, core_size=s / 4) for s in sizes}
+    # the effective element size of the mesh gmsh made: sqrt(area / triangles)
+    h_eff = [math.sqrt(math.pi * PLATE_R**2 / len(meshes[s].triangles)) for s in sizes]
+    out = []
+    for name, (kw, exact, kind) in plate_cases().items():
+        for element in elements:
+            runs = []
+            for s in sizes:
+                model = PlateModel(**kw, element=element)
+                t0 = time.perf_counter()
+                plate = FvKPlate(meshes[s], model)
+                res = solve_plate(meshes[s], model, plate=plate)
+                wall = time.perf_counter() - t0
+                runs.append(dict(mesh_size=s, h_effective=h_eff[sizes.index(s)],
+                                 dofs=int(plate.N), iterations=int(res.nit),
+                                 wall_seconds=wall, converged=bool(res.success),
+                                 w0=res.centre_deflection, energy=res.energy["total"],
+                                 message=res.message))
+            w = [r["w0"] for r in runs]
+            ref, order = richardson(w, h_eff)
+            prev, _ = richardson(w[:-1], h_eff[:-1])
+            floor = abs(ref - prev) / abs(ref) if ref is not None and prev is not None else None
+            for r in runs:
+                r["error_reference"] = abs(r["w0"] / exact - 1)
+                r["error_richardson"] = abs(r["w0"] / ref - 1) if ref is not None else None
+            orders = [math.log(abs(a["w0"] - exact) / abs(b["w0"] - exact)) / math.log(ha / hb)
+                      for a, b, ha, hb in zip(runs, runs[1:], h_eff, h_eff[1:], strict=False)
+                      if abs(b["w0"] - exact) > 0 and abs(a["w0"] - exact) > 0]
+            out.append(dict(case=name, element=element, reference=exact, reference_kind=kind,
+                            richardson=ref, richardson_order=order, richardson_floor=floor,
+                            richardson_vs_reference=abs(ref / exact - 1) if ref else None,
+                            orders_vs_reference=orders, runs=runs))
+    return out
+
+
+def plot_plates(results, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(r["case"] for r in results))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+    for ax, name in zip(axes.ravel(), names, strict=False):
+        for r, colour in zip([x for x in results if x["case"] == name], ("C0", "C1"),
+                             strict=False):
+            t = [x["wall_seconds"] for x in r["runs"]]
+            ax.loglog(t, [x["error_reference"] for x in r["runs"]], "o-", color=colour,
+                      label=f"{r['element']} vs {r['reference_kind']}")
+            if r["richardson"] is not None:
+                ax.loglog(t, [max(x["error_richardson"], 1e-16) for x in r["runs"]], "x:",
+                          color=colour, label=f"{r['element']} vs Richardson")
+            if r["richardson_floor"]:
+                ax.axhline(r["richardson_floor"], color=colour, ls="--", lw=0.8)
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("wall time (s)")
+        ax.set_ylabel("relative error of w0")
+        ax.legend(fontsize=7, title="dashed: Richardson floor", title_fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plate_summary_lines(results) -> list[str]:
+    """One line per case and element: finest error, dofs, time, Richardson."""
+    lines = []
+    for r in results:
+        last = r["runs"][-1]
+        rich = "not monotone" if r["richardson"] is None else (
+            f"p = {r['richardson_order']:.2f}, vs reference {r['richardson_vs_reference']:.1e}, "
+            f"floor {r['richardson_floor'] or float('nan'):.1e}")
+        lines.append(f"{r['case']} [{r['element']}]: error {last['error_reference']:.2e} at "
+                     f"{last['dofs']} dofs in {last['wall_seconds']:.2f} s; Richardson {rich}")
+    return lines
+
+
+def run_bench(out: Path, quick: bool = False, peers: bool | None = None) -> dict:
+    """``dcone bench``: the lattice work-precision and the plate work-precision.
+
+    Writes ``bench.json`` and ``work_precision.png`` (lattice, see
+    :func:`work_precision`), ``plates.json`` and ``plates.png`` (plates, see
+    :func:`plate_work_precision`; ``--quick``: the four coarsest sizes) and
+    ``report.md`` (both summarised). Returns the lattice summary with the plate
+    results under ``plates``.
+    """
+    out = Path(out)
+    summary = work_precision(out, quick=quick, peers=peers)
+    sizes = PLATE_SIZES_QUICK if quick else PLATE_SIZES
+    plates = plate_work_precision(sizes)
+    (out / "plates.json").write_text(json.dumps(json_ready(dict(
+        sizes=sizes, results=plates, provenance=provenance())), indent=2) + "\n")
+    plot_plates(plates, out / "plates.png")
+    (out / "report.md").write_text(_report(summary, plates))
+    summary["plates"] = plates
+    return summary
+
+
+def _report(summary: dict, plates: list) -> str:
+    ref = summary["reference"]
+    lines = ["# dcone bench", "",
+             f"Lattice: `{summary['plan']['preset']}` {' '.join(summary['plan']['overrides'])}; "
+             f"reference Newton gtol 1e-10: energy {ref.get('energy', float('nan')):.12e}, "
+             f"||F||inf {ref.get('force_norm_inf', float('nan')):.1e}.", ""]
+    if summary.get("energy_check"):
+        c = summary["energy_check"]
+        lines += [f"Same configuration in both codes: dcone {c['dcone']:.15e}, LAMMPS "
+                  f"{c['lammps']:.15e} (relative difference {c['relative_difference']:.1e}).", ""]
+    lines += ["| method | gtol | wall (s) | iterations | ||F||inf | lowest eigenvalue | "
+              "energy error | rim ∫K error | converged |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in summary["runs"]:
+        if "failed" in r:
+            lines.append(f"| {r['method']} | {r['gtol']:.0e} | failed: {r['failed']} |"
+                         " | | | | | no |")
+            continue
+        lines.append(
+            f"| {r['method']} | {r['gtol']:.0e} | {r['wall_seconds']:.2f} | {r['iterations']} | "
+            f"{r['force_norm_inf']:.1e} | {r['hessian_lowest_eigenvalues'][0]:+.1e} | "
+            f"{r.get('energy_error', float('nan')):.1e} | {r.get('rim_error', float('nan')):.1e}"
+            f" | {'yes' if r['converged'] else 'no'} |")
+    lines += ["", "![lattice work-precision](work_precision.png)", "", "## Plates", ""]
+    lines += [f"- {line}" for line in plate_summary_lines(plates)]
+    lines += ["", "![plate work-precision](plates.png)", ""]
+    return "\n".join(lines)
 
 
 def _plot(runs, path):

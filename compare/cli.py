@@ -280,19 +280,21 @@ def bench(
         None, "--peers/--no-peers",
         help="also run LAMMPS (default: when the bench extra is installed)"),
 ):
-    """Work-precision of the lattice minimisers: error against wall time per method.
+    """Work-precision: the lattice minimisers and the FEM verification plates.
 
-    Writes OUT/bench.json (every run, converged or not, with times, iterations,
-    evaluations, the lowest Hessian eigenvalues and errors against the tightest
-    Newton solve; with LAMMPS also both codes' energies of one configuration)
-    and OUT/work_precision.png.
+    Writes OUT/bench.json (every lattice run, converged or not, with times,
+    iterations, evaluations, the lowest Hessian eigenvalues and errors against
+    the tightest Newton solve; with LAMMPS also both codes' energies of one
+    configuration), OUT/work_precision.png, OUT/plates.json and OUT/plates.png
+    (plate error against time per element and mesh, Richardson reference and
+    floor, observed orders) and OUT/report.md.
     """
-    from compare.bench import work_precision
+    from compare.bench import plate_summary_lines, run_bench
     from compare.peer import lammps_available
 
     if peers and not lammps_available():
         _fail("--peers: LAMMPS is not installed (pip install 'dcone[bench]')")
-    s = work_precision(out, quick=quick, peers=peers)
+    s = run_bench(out, quick=quick, peers=peers)
     if s["energy_check"]:
         c = s["energy_check"]
         typer.echo(f"same configuration: dcone {c['dcone']:.15e}, LAMMPS {c['lammps']:.15e} "
@@ -304,6 +306,8 @@ def bench(
         typer.echo(f"{r['method']:11s} gtol {r['gtol']:.0e}: {r['wall_seconds']:8.2f} s "
                    f"{r['iterations'] or 0:7d} it  energy err "
                    f"{r.get('energy_error', float('nan')):.1e}  converged {r['converged']}")
+    for line in plate_summary_lines(s["plates"]):
+        typer.echo(line)
 
 
 @app.command()

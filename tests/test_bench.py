@@ -21,6 +21,15 @@ def test_bench_quick(tmp_path):
     assert newton[1]["energy_error"] < newton[0]["energy_error"]
     for r in s["runs"]:
         assert {"wall_seconds", "iterations", "function_evaluations", "converged"} <= set(r)
+    # the plates: every case and element on four meshes, second order in h
+    # (measured 1.9-2.1), Richardson within its floor of the independent reference
+    plates = json.loads((tmp_path / "plates.json").read_text())["results"]
+    assert len(plates) == 12 and all(len(r["runs"]) == 4 for r in plates)
+    for r in plates:
+        assert all(run["converged"] for run in r["runs"])
+        assert all(1.7 < p < 2.3 for p in r["orders_vs_reference"][1:]), r
+    assert (tmp_path / "plates.png").stat().st_size > 1000
+    assert "## Plates" in (tmp_path / "report.md").read_text()
     for r in s["runs"]:  # every run's minimum is checked, ours included
         assert len(r["hessian_lowest_eigenvalues"]) == 4
         assert r["converged"] <= r["at_minimum"]

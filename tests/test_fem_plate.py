@@ -1,7 +1,6 @@
 """FvK plate (P2 + Morley) verification: linear limit against closed forms with the
 observed order, the in-plane patch test, and the rim penalty."""
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -9,8 +8,6 @@ import pytest
 
 from fem.mesh import sheet_mesh
 from fem.plate import PlateModel, solve_plate
-
-sys.path.insert(0, str(Path(__file__).parent))
 
 R, D, NU = 1.0, 1.0, 0.3
 CLOSED = {
@@ -108,13 +105,14 @@ def test_vectorised_assembly_equals_the_scikit_fem_forms():
 
 
 # large deflection: clamped, in-plane immovable plate, h/R = 0.01, against the
-# independent axisymmetric FvK solution (tests/fvk_axisymmetric.py, solve_bvp)
+# independent axisymmetric FvK solution (fem/axisymmetric.py: solve_bvp on the radial
+# equations, no code shared with the plate)
 H_PLATE = 0.01
 Y_PLATE = 12 * (1 - NU**2) * D / H_PLATE**2
 
 
 def _large_deflection_errors(mesh_sizes, load, value):
-    from fvk_axisymmetric import centre_deflection
+    from fem.axisymmetric import centre_deflection
 
     ref = centre_deflection(R, D, Y_PLATE, NU, **{load: value})
     errors = []

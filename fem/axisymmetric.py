@@ -8,7 +8,9 @@ C = Y / (1 - nu^2):
     D (phi'' + phi'/r - phi/r^2) = N_r phi + F(r) / (2 pi r),  F(r) = q pi r^2 + F
     (r N_r)' = N_t
 
-with phi = u = 0 at both ends and w(R) = 0.
+with phi = u = 0 at both ends and w(R) = 0. The verification reference of the
+plate (tests/test_fem_plate.py, the plate work-precision of ``dcone bench``):
+it shares no code with :mod:`fem.plate`.
 """
 
 import numpy as np
@@ -16,6 +18,19 @@ from scipy.integrate import solve_bvp
 
 
 def centre_deflection(R, D, Y, nu, q=0.0, F=0.0, r0=1e-4, tol=1e-8):
+    """Centre deflection w(0) of the clamped, immovable FvK plate (length units of R).
+
+    Parameters
+    ----------
+    R, D, Y, nu : float
+        Radius, bending modulus, 2D Young's modulus (Y h), Poisson's ratio.
+    q, F : float
+        Uniform pressure and central point force (both along +w).
+    r0 : float
+        Inner end of the radial interval (the axis is singular for F).
+    tol : float
+        solve_bvp's residual tolerance.
+    """
     C = Y / (1 - nu**2)
 
     def rhs(r, s):
