@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from compare.config import load_scene
-from compare.output import provenance
+from compare.output import atomic_write_text, provenance
 from compare.run import json_ready, run_scene
 
 QUICK = dict(preset="small", overrides=["sheet.size=12", "rim.radius=8.0"],
@@ -175,7 +175,7 @@ def work_precision(out: Path, quick: bool = False, methods=("newton", "lbfgs", "
                                                                      1e-300)
     summary = json_ready(dict(plan=plan, reference=ref, runs=runs, peers=bool(peers),
                               energy_check=check, provenance=provenance()))
-    (out / "bench.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "bench.json", json.dumps(summary, indent=2) + "\n")
     _plot(runs, out / "work_precision.png")
     return summary
 
@@ -339,10 +339,10 @@ def run_bench(out: Path, quick: bool = False, peers: bool | None = None) -> dict
     summary = work_precision(out, quick=quick, peers=peers)
     sizes = PLATE_SIZES_QUICK if quick else PLATE_SIZES
     plates = plate_work_precision(sizes)
-    (out / "plates.json").write_text(json.dumps(json_ready(dict(
+    atomic_write_text(out / "plates.json", json.dumps(json_ready(dict(
         sizes=sizes, results=plates, provenance=provenance())), indent=2) + "\n")
     plot_plates(plates, out / "plates.png")
-    (out / "report.md").write_text(_report(summary, plates))
+    atomic_write_text(out / "report.md", _report(summary, plates))
     summary["plates"] = plates
     return summary
 
