@@ -112,7 +112,7 @@ def _solve_lammps(plan, style, gtol, ref):
     p = result["parameters"]
     st = scene.start
     x0 = developable_start(lat, p["R"], scene.push.deflection, result["z_contact"],
-                           st.fold_angle, st.half_width, st.noise, scene.seed)
+                           st.fold_angle, scene.start_half_width(), st.noise, scene.seed)
     x0[lat.centre] = (0.0, 0.0, result["z_centre"])
     name = f"lammps-{style}"
     try:

@@ -15,7 +15,14 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 PRESETS: dict[str, dict[str, Any]] = {
     # Wang & Witten, Fig. 1: R_p = 60 a, R = 38 a, h = 0.102 a, epsilon = 0.095
@@ -74,9 +81,6 @@ class Fem(_Strict):
     symmetry: Literal["none", "mirror"] = "none"
     continuation: list[float] = Field(
         default_factory=list, description="coarser mesh sizes solved first, coarse to fine")
-    thickness_continuation: list[float] = Field(
-        default_factory=list,
-        description="thicker sheets solved first on the first mesh level, thick to thin")
 
 
 class Rim(_Strict):
@@ -104,10 +108,26 @@ class Solver(_Strict):
 class Start(_Strict):
     shape: Literal["developable", "lifted_cone"] = "developable"
     fold_angle: float = Field(0.12, ge=-math.pi, le=math.pi, description="lifted-sector angle")
-    half_width: float = Field(1.0, gt=0, lt=math.pi, description="lifted-sector half-width")
+    half_width: float | Literal["auto"] = Field(
+        "auto", description="lifted-sector half-width (rad); auto: 1.0 lattice, 0.7 fem")
     amplitude: float = Field(2.2, ge=0)
     width: float = Field(0.7, gt=0)
     noise: float = Field(1e-3, ge=0)
+
+    @field_validator("half_width")
+    @classmethod
+    def _half_width(cls, v):
+        if v != "auto" and not 0 < v < math.pi:
+            raise ValueError(f"start.half_width = {v!r} must be 'auto' or in (0, pi)")
+        return v
+
+
+# the lifted-sector half-width of the developable start per model: the lattice's
+# tuned for one fold in the paper and small scenes (session 1), the plate's near
+# its lifted region (FEM aperture 63-75 deg): from 1.0 the plate's take-off points
+# have to slide along the rim (61 / 164 Newton iterations at h/R = 1e-3 / 2e-4 on
+# mesh 6) and stop in a minimum 2.5 % higher in energy; from 0.7, 39 / 39
+START_HALF_WIDTH = {"lattice": 1.0, "fem": 0.7}
 
 
 class Scene(_Strict):
@@ -122,6 +142,11 @@ class Scene(_Strict):
     edge: Edge = Edge()
     load: Load = Load()
     fem: Fem = Fem()
+
+    def start_half_width(self) -> float:
+        """``start.half_width`` with ``auto`` resolved for the scene's model (rad)."""
+        hw = self.start.half_width
+        return START_HALF_WIDTH[self.model] if hw == "auto" else float(hw)
 
     @model_validator(mode="after")
     def _physics(self):
@@ -156,11 +181,6 @@ class Scene(_Strict):
             raise ValueError(f"fem.continuation = {self.fem.continuation!r} must be mesh sizes "
                              f"decreasing to fem.mesh_size = {self.fem.mesh_size!r}, each at "
                              f"most half of sheet.size")
-        hs = list(self.fem.thickness_continuation) + [self.sheet.thickness]
-        if any(not b < a for a, b in zip(hs, hs[1:], strict=False)):
-            raise ValueError(f"fem.thickness_continuation = {self.fem.thickness_continuation!r} "
-                             f"must be thicknesses decreasing to sheet.thickness = "
-                             f"{self.sheet.thickness!r}")
         d = self.push.deflection
         if d is not None and not 0 < d <= 0.25 and self.rim.enabled:
             raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25]")

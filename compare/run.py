@@ -44,7 +44,7 @@ def run_lattice(scene: Scene, callback=None):
         seed=scene.seed,
         start=scene.start.shape,
         fold_angle=scene.start.fold_angle,
-        half_width=scene.start.half_width,
+        half_width=scene.start_half_width(),
         amplitude=scene.start.amplitude,
         width=scene.start.width,
         noise=scene.start.noise,
@@ -99,15 +99,14 @@ def run_lattice(scene: Scene, callback=None):
     return result, surface
 
 
-def plate_material(scene: Scene, thickness: float | None = None) -> dict:
+def plate_material(scene: Scene) -> dict:
     """Plate moduli of a scene: the lattice-equivalent plate unless material.young is set.
 
     Lattice-equivalent (NOTES.md): Y2D = 2k/sqrt3, nu = 1/3, D = sqrt3 J/2 with
     J = k h^2/8. Otherwise Y2D = Y h, D = Y h^3 / (12 (1 - nu^2)). The Gaussian
     modulus is -(1 - nu) D ("continuum"), -4 D/3 ("lattice") or the number given.
-    ``thickness`` replaces ``sheet.thickness`` (thickness continuation).
     """
-    h = scene.sheet.thickness if thickness is None else thickness
+    h = scene.sheet.thickness
     k = scene.material.spring
     if scene.material.young is None:
         nu = 1.0 / 3.0 if scene.material.poisson is None else scene.material.poisson
@@ -135,12 +134,9 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         The rim penalty stiffness used (on the final mesh).
 
     With ``fem.continuation`` the coarser meshes are solved first, each started
-    from the previous solution (:func:`fem.points.transfer`); with
-    ``fem.thickness_continuation`` the first mesh is solved at those thicker
-    sheets first, thick to thin, each from the previous solution (a thin sheet's
-    sharp fold and rim layer are far from the developable start; a thicker
-    d-cone of the same geometry is close). ``res.levels`` lists every stage's
-    mesh size, thickness, dofs, iterations and seconds.
+    from the previous solution (:func:`fem.points.transfer`); every projected
+    start is first relaxed in-plane (:meth:`fem.plate.FvKPlate.relax_membrane`).
+    ``res.levels`` lists every level's mesh size, dofs, iterations and seconds.
     """
     import time
 
@@ -152,24 +148,18 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
     fs = scene.fem
     mirror = fs.symmetry == "mirror"
     eps = scene.push.deflection
-    h = scene.sheet.thickness
+    mat = plate_material(scene)
     levels = [] if mesh is not None else list(fs.continuation)
     levels.append(fs.mesh_size)
-    stages = [(levels[0], float(t)) for t in fs.thickness_continuation]
-    stages += [(level, h) for level in levels]
     history = []
-    res = plate = lmesh = None
-    for level, thick in stages:
-        mat = plate_material(scene, thick)
+    res = plate = None
+    for level in levels:
         # every level keeps the final mesh's grading (rim and core sizes relative
         # to the bulk size) and its own penalty rule
         ratio = level / fs.mesh_size
         rim_len = (fs.rim_size or fs.mesh_size / 3) * ratio
         t0 = time.perf_counter()
-        same_mesh = plate is not None and history[-1]["mesh_size"] == level
-        if same_mesh:
-            lmesh = plate.mesh
-        elif mesh is None or level != fs.mesh_size:
+        if mesh is None or level != fs.mesh_size:
             lmesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, level,
                                rim_len, (fs.core_size or fs.mesh_size / 3) * ratio,
                                half=mirror)
@@ -186,16 +176,14 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
             deflection=None if eps is None else (eps * R if R is not None else eps),
             rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
         new = FvKPlate(lmesh, model)
-        if same_mesh:
-            x0 = res.x  # same dofs, new moduli
-        elif plate is not None:
+        if plate is not None:
             x0 = transfer(plate, res.x, new)
         elif R is not None and eps is not None:
             # with the mirror the fold lies on the symmetry line y = 0
             x0 = _fem_developable_start(new, scene, 0.0 if mirror else None)
         else:
             x0 = None
-        if x0 is not None and not same_mesh:
+        if x0 is not None:
             # a projected start carries membrane strain the in-plane field can
             # shed at the cost of one linear solve (exact: quadratic in u)
             x0 = new.relax_membrane(x0, backend=scene.solver.backend)
@@ -203,14 +191,10 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         res = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
                           eig_check=R is not None, gtol=None, backend=scene.solver.backend,
                           plate=plate)
-        history.append(dict(mesh_size=level, thickness=thick, dofs=int(plate.N),
-                            iterations=int(res.nit), seconds=time.perf_counter() - t0,
-                            converged=bool(res.success)))
+        history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=int(res.nit),
+                            seconds=time.perf_counter() - t0, converged=bool(res.success)))
         if not res.success:
-            if thick != h:
-                res.message = (f"{res.message} (thickness continuation stage "
-                               f"sheet.thickness = {thick!r})")
-            elif level != fs.mesh_size:
+            if level != fs.mesh_size:
                 res.message = f"{res.message} (continuation level fem.mesh_size = {level!r})"
             break
     res.levels = history
@@ -319,7 +303,7 @@ def _fem_developable_start(plate, scene, fold_angle=None):
     R = model.rim_radius
     eps = scene.push.deflection
     angle = scene.start.fold_angle if fold_angle is None else fold_angle
-    args = (R, eps, 0.0, angle, scene.start.half_width)
+    args = (R, eps, 0.0, angle, scene.start_half_width())
 
     def disp(p):
         x, y, _ = developable_cone(p[0], p[1], *args)

@@ -41,7 +41,7 @@ FULL = dict(
     preset="paper",
     lattice_h=[0.2, 0.15, 0.102, 0.07, 0.05, 0.035],
     fem_h_over_R=[1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4, 1e-4],
-    fem_mesh=4.0, fem_continuation=[6.0], fem_thickness_start=1e-3, fem_maxiter=400,
+    fem_mesh=4.0, fem_continuation=[6.0], fem_maxiter=400,
 )
 QUICK = dict(
     preset="small",
@@ -63,11 +63,8 @@ def scaling_points(spec: dict) -> list:
     """(params, Scene) for every lattice and FEM point of the study.
 
     ``spec``: ``preset``, ``lattice_h``, ``fem_h_over_R``, ``fem_mesh``,
-    ``fem_continuation`` and optionally ``set`` (overrides for every point),
-    ``fem_thickness_start`` (FEM points thinner than this h/R are solved by
-    thickness continuation from it through the study's thicker h/R values:
-    the thin-sheet Newton iteration count grows like (h/R)^-1/2 from the
-    developable start) and ``fem_maxiter``.
+    ``fem_continuation`` and optionally ``set`` (overrides for every point)
+    and ``fem_maxiter``.
     """
     common = list(spec.get("set", []))
     base = load_scene(preset=spec["preset"], overrides=common)
@@ -81,11 +78,7 @@ def scaling_points(spec: dict) -> list:
         h = t * R
         rim, core = fem_sizes(h, R, spec["fem_mesh"])
         cont = ",".join(repr(c) for c in spec["fem_continuation"])
-        start = spec.get("fem_thickness_start")
-        thick = [] if start is None or t >= start else [
-            v * R for v in sorted({start, *spec["fem_h_over_R"]}, reverse=True) if t < v <= start]
-        extra = [f"fem.thickness_continuation=[{','.join(repr(v) for v in thick)}]"] \
-            if thick else []
+        extra = []
         if "fem_maxiter" in spec:
             extra.append(f"fem.maxiter={int(spec['fem_maxiter'])}")
         sc = load_scene(preset=spec["preset"], model="fem", overrides=common + extra + [

@@ -103,9 +103,7 @@ BAD = [
     (["--model", "fem", "--set", "fem.continuation=[40.0]"],
      "fem.continuation = [40.0] must be mesh sizes decreasing to fem.mesh_size = 3.0, each at "
      "most half of sheet.size"),
-    (["--model", "fem", "--set", "fem.thickness_continuation=[0.05]"],
-     "fem.thickness_continuation = [0.05] must be thicknesses decreasing to sheet.thickness = "
-     "0.1"),
+    (["--set", "start.half_width=4.0"], "start.half_width = 4.0 must be 'auto' or in (0, pi)"),
     (["--model", "fem", "--set", "edge.bending=hinged"], "edge.bending = 'hinged': Input should"),
     (["--model", "shell"], "model = 'shell': Input should be 'lattice' or 'fem'"),
     (["--set", "push.xi=0"], "push.xi = 0: Input should be greater than 0"),

@@ -101,15 +101,3 @@ def test_relax_membrane_is_the_exact_in_plane_minimiser():
     e0, e1 = (sum(plate.energy_terms(x).values()) for x in (x0, x1))
     assert e1 < e0
 
-
-def test_thickness_continuation_reaches_the_direct_minimum():
-    # the small scene at h = 0.1 directly and from h = 0.2: one minimum (the
-    # stages are listed with their thickness)
-    base = ["fem.mesh_size=2.0", "fem.symmetry='mirror'"]
-    direct, _ = run_scene(load_scene(preset="small", model="fem", overrides=base))
-    cont, _ = run_scene(load_scene(preset="small", model="fem", overrides=base + [
-        "fem.thickness_continuation=[0.2]"]))
-    assert direct["converged"] and cont["converged"], cont["message"]
-    assert [s["thickness"] for s in cont["continuation"]] == [0.2, 0.1]
-    assert cont["energy"]["total"] == pytest.approx(direct["energy"]["total"], rel=1e-7)
-    assert cont["push_force"] == pytest.approx(direct["push_force"], rel=1e-6)
