@@ -1,17 +1,22 @@
 """Lattice against FEM on the small scene (R_p = 20, R = 13, h = 0.1, epsilon = 0.15).
 
 The FEM plate is the lattice-equivalent one with the lattice's Gaussian modulus
-(kappa_G = -4 kappa / 3), mirror half sheet. Measured differences (FEM - lattice)
-/ |lattice| at FEM mesh sizes 2 / 1 / 0.7 a (continuation from the coarser ones):
+(kappa_G = -4 kappa / 3), mirror half sheet, started from its own lifted
+half-width (0.7 rad). Measured differences (FEM - lattice) / |lattice| at FEM
+mesh sizes 2 / 1 / 0.7 a (continuation from the coarser ones):
 
-    push force            -3.5 %  -3.6 %  -2.8 %
-    slope along OP        +3.7 %  +3.8 %  +3.5 %
-    aperture              -12 %   -14 %   -12 %
-    sector band int|K|    -7.3 %  -4.4 %  -2.9 %
-    sector band int K     -101 %  -30 %   -22 %   (|int K| / int|K| ~ 0.1: a cancellation)
-    K_rim / K0            -28 %   +20 %   +31 %   (not mesh-converged: the rim contact line)
+    push force            -6.8 %  -6.5 %  -5.7 %
+    slope along OP        +3.5 %  +3.5 %  +3.2 %
+    aperture              -11 %   -13 %   -12 %
+    sector band int|K|    -10.4 % -7.1 %  -5.5 %
+    sector band int K     -91 %   -23 %   -16 %   (|int K| / int|K| ~ 0.1: a cancellation)
+    K_rim / K0            -21 %   +26 %   +31 %   (not mesh-converged: the rim contact line)
+    stretch + bend        -5.3 %  (mesh 2)
 
-The tolerances below are these, rounded up. What remains at the finest mesh is
+The tolerances below are these, rounded up. (From the lattice's start
+half-width, 1.0 rad, the plate stopped in a minimum 2.5 % higher in energy
+whose push force was closer to the lattice's, -3.5 / -3.6 / -2.8 %; the lower
+minimum is the plate's answer.) What remains at the finest mesh is
 the model difference, not FEM error: the lattice's 1 a rim stand-off and soft
 rim potential against the plate's penalty contact on the rim circle (the
 aperture), a · curvature ~ 0.1 in the core, and the lattice at R/a = 13 itself.
@@ -19,7 +24,7 @@ With the continuum modulus kappa_G = -(1 - nu) kappa the free edge changes
 sign of curvature (the edge condition M_nn = 0 gives kappa_nn = -(1 + kappa_G/D)
 kappa_tt, so K_edge = -(1 + kappa_G / D) kappa_tt^2: negative for -(2/3) D,
 positive for the lattice's -(4/3) D) and the sector band's int|K| moves away
-from the lattice: +18 % / +23 % / +26 %.
+from the lattice: +15 % / +21 % / +23 %.
 """
 
 import json
@@ -65,10 +70,10 @@ def test_models_agree_on_the_small_scene(small_comparison):
     m = cmp["measures"]
     assert m["lifted_regions"]["lattice"] == m["lifted_regions"]["fem"] == 1
     assert abs(m["epsilon"]["rel_diff"]) < 1e-3
-    assert abs(m["push_force"]["rel_diff"]) < 0.05
+    assert abs(m["push_force"]["rel_diff"]) < 0.08
     assert abs(m["profile_slope_OP"]["rel_diff"]) < 0.06
     assert abs(m["aperture_deg"]["rel_diff"]) < 0.16
-    assert abs(m["curvature.sector_band.int_abs_K"]["rel_diff"]) < 0.10
+    assert abs(m["curvature.sector_band.int_abs_K"]["rel_diff"]) < 0.12
     assert abs(m["curvature.K_rim_over_K0"]["rel_diff"]) < 0.40
     assert m["curvature.K_rim_over_K0"]["fem"] < 0  # negative at the rim in both
     el = {k: m["energy.stretch"][k] + m["energy.bend"][k] for k in ("lattice", "fem")}
@@ -85,7 +90,8 @@ def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
     # and the sector band's int |K| leaves the lattice's
     d_matched = cmp["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
     d_other = mis["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
-    assert abs(d_matched) < 0.10 < 0.12 < d_other
+    assert abs(d_matched) < 0.12 and d_other > 0.13  # measured -0.104 and +0.150
+    assert d_other - d_matched > 0.2
 
 
 @pytest.mark.slow
@@ -101,5 +107,5 @@ def test_agreement_tightens_with_the_fem_mesh(tmp_path):
     for key in ("curvature.sector_band.int_abs_K", "curvature.sector_band.int_K"):
         assert diffs[0][key] > diffs[1][key] > diffs[2][key], (key, diffs)
     assert diffs[2]["push_force"] < diffs[0]["push_force"]
-    assert diffs[2]["curvature.sector_band.int_abs_K"] < 0.04
+    assert diffs[2]["curvature.sector_band.int_abs_K"] < 0.07
     assert diffs[2]["curvature.sector_band.int_K"] < 0.30
