@@ -136,7 +136,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
     With ``fem.continuation`` the coarser meshes are solved first, each started
     from the previous solution (:func:`fem.points.transfer`); every projected
     start is first relaxed in-plane (:meth:`fem.plate.FvKPlate.relax_membrane`).
-    ``res.levels`` lists every level's mesh size, dofs, iterations and seconds.
+    ``res.levels`` lists every level's mesh size, dofs, iterations, seconds and
+    total energy (of the full sheet, as ``result.json`` reports it).
     """
     import time
 
@@ -191,8 +192,10 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         res = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
                           eig_check=R is not None, gtol=None, backend=scene.solver.backend,
                           plate=plate)
+        # the energy per level: its change is the coarse level's resolution error
         history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=int(res.nit),
-                            seconds=time.perf_counter() - t0, converged=bool(res.success)))
+                            seconds=time.perf_counter() - t0, converged=bool(res.success),
+                            energy=float(sum(res.energy.values())) * (2.0 if mirror else 1.0)))
         if not res.success:
             if level != fs.mesh_size:
                 res.message = f"{res.message} (continuation level fem.mesh_size = {level!r})"

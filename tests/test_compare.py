@@ -61,6 +61,9 @@ def test_compare_writes_both_runs_and_the_report(small_comparison):
                  "profiles_OP.png", "bands.png", "density.png"):
         assert (out / name).exists(), name
     assert cmp["converged"] == {"lattice": True, "fem": True}
+    fem = json.loads((out / "fem" / "result.json").read_text())
+    # the level's energy is the full sheet's (the mirror half doubled), as reported
+    assert fem["continuation"][-1]["energy"] == pytest.approx(fem["energy"]["total"], rel=1e-12)
     assert set(cmp["fem_deficit_vs_hessian"]) == {"sector_band", "core", "rim_region",
                                                   "edge_region"}
 
