@@ -195,7 +195,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         # the energy per level: its change is the coarse level's resolution error
         history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=int(res.nit),
                             seconds=time.perf_counter() - t0, converged=bool(res.success),
-                            energy=float(sum(res.energy.values())) * (2.0 if mirror else 1.0)))
+                            energy=float(res.energy["total"]) * (2.0 if mirror else 1.0)))
         if not res.success:
             if level != fs.mesh_size:
                 res.message = f"{res.message} (continuation level fem.mesh_size = {level!r})"
