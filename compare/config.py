@@ -126,7 +126,8 @@ class Start(_Strict):
 # tuned for one fold in the paper and small scenes (session 1), the plate's near
 # its lifted region (FEM aperture 63-75 deg): from 1.0 the plate's take-off points
 # have to slide along the rim (61 / 164 Newton iterations at h/R = 1e-3 / 2e-4 on
-# mesh 6) and stop in a minimum 2.5 % higher in energy; from 0.7, 39 / 39
+# mesh 6) and stop in a minimum 2.5 % higher in energy; from 0.7, 39 / 39 (on a
+# disk the 0.7 start found the higher minimum instead: docs/models.md)
 START_HALF_WIDTH = {"lattice": 1.0, "fem": 0.7}
 
 

@@ -58,12 +58,16 @@ def test_mirror_symmetry_on_the_same_mesh():
     # the half sheet against the full sheet on the exactly mirrored mesh
     # (disk of radius 52, mesh size 4): measured 18.5 s / 19.9k dofs against
     # 57 s / 39.5k dofs; the unconstrained solve from the same start ends in an
-    # asymmetric local minimum 0.5 % higher in energy (axis -0.66 deg), so the
-    # mirror state is admissible and lower: d-cone minima are not unique here
+    # asymmetric local minimum 0.5 % higher in energy (axis -0.51 deg), so the
+    # mirror state is admissible and lower: d-cone minima are not unique here.
+    # Both from the lattice's start half-width 1.0: from the plate's 0.7 the
+    # mirror half stops in a minimum 2.1 % higher (1.7368e-3 against 1.7011e-3;
+    # the full sheet reaches the same 1.7093e-3 from either) - which minimum a
+    # start finds depends on the scene (docs/models.md)
     from compare.run import run_fem
     from fem.mesh import mirrored_mesh, sheet_mesh
 
-    base = ["sheet.shape=disk", "sheet.size=52", "fem.mesh_size=4.0"]
+    base = ["sheet.shape=disk", "sheet.size=52", "fem.mesh_size=4.0", "start.half_width=1.0"]
     half = load_scene(preset="paper", model="fem", overrides=[*base, "fem.symmetry=mirror"])
     rm, _ = run_fem(half)
     full_mesh = mirrored_mesh(sheet_mesh("disk", 52.0, 38.0, 4.0, half=True))
