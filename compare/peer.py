@@ -15,10 +15,11 @@ The Seung–Nelson d-cone in a molecular-mechanics code, term by term:
 :func:`lammps_energy` evaluates a configuration (the two codes' energies of
 the same configuration are shown equal before anything is timed);
 :func:`lammps_minimize` runs one of LAMMPS' minimisers (``cg``, ``hftn``,
-``fire``, ...) from a start. LAMMPS needs its MPI library on the loader path:
-the wheel's ``mpich`` puts ``libmpi`` in the environment's ``lib``, which
-:func:`lammps_available` adds to ``LD_LIBRARY_PATH`` for child processes;
-in-process the library is loaded by absolute path (ctypes) before LAMMPS.
+``fire``, ...) from a start. LAMMPS needs its MPI library: the wheel's
+``mpich`` puts ``libmpi`` in the environment's ``lib``, off the loader path,
+so it is loaded by absolute path (ctypes, RTLD_GLOBAL) before LAMMPS is
+imported; no ``LD_LIBRARY_PATH`` is needed. Set-up (the data file, which
+LAMMPS reads, in a temporary directory) is outside the timed minimisation.
 """
 
 from __future__ import annotations
