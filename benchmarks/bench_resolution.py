@@ -37,17 +37,13 @@ SCALAR = [("K_rim_over_K0", ("curvature", "K_rim_over_K0"), 0),
           ("negative_band_width", ("curvature", "negative_band_width"), 1)]
 
 
-def _get(d, path):
-    for p in path:
-        d = d[p]
-    return d
-
-
 def differences(lat: dict, fem: dict, s: float) -> dict:
     """Lattice − FEM per measure, relative (∫K against the region's FEM ∫|K|)."""
+    from compare.comparison import get_path
+
     out = {}
     for name, path, power in SCALAR:
-        a, b = _get(lat, path), _get(fem, path) * s**power
+        a, b = get_path(lat, path), get_path(fem, path) * s**power
         out[name] = dict(lattice=a, fem=b, rel_diff=(a - b) / abs(b))
     for region in REGIONS:
         lk, fk = lat["curvature"][region], fem["curvature"][region]
@@ -89,17 +85,15 @@ def run(scales, fem_mesh=1.0, fem_continuation=(2.0,)):
 
 def orders(rows) -> dict:
     """Fitted exponent q of |difference| ∝ R_p^-q over the one-fold converged scales."""
-    import numpy as np
+    from compare.scaling import power_law_fit
 
     ok = [r for r in rows if r["converged"] and r["lifted_regions"] == 1]
     out = {}
-    if len(ok) < 2:
-        return out
-    for name in ok[0]["differences"]:
-        x = np.log([r["R_p"] for r in ok])
-        y = np.array([abs(r["differences"][name]["rel_diff"]) for r in ok])
-        if np.all(y > 0):
-            out[name] = float(-np.polyfit(x, np.log(y), 1)[0])
+    for name in (ok[0]["differences"] if ok else []):
+        fit = power_law_fit([r["R_p"] for r in ok],
+                            [r["differences"][name]["rel_diff"] for r in ok])
+        if fit is not None:
+            out[name] = -fit["exponent"]
     return out
 
 

@@ -69,14 +69,16 @@ def _measures(lat, x, R, epsilon):
     return c["sector_band"]["int_K"], c["rim_region"]["int_K"]
 
 
-def _at_minimum(energy, x):
+def _at_minimum(eigenvalues):
+    ev = [float(v) for v in eigenvalues]
+    return ev, bool(ev[0] >= MIN_EIGENVALUE)
+
+
+def _solve(plan, method, gtol, C_p=None, energy=None):
+    """One of our runs; ``energy`` (the lattice's, reused) checks the minimum
+    where the solver did not (only Newton computes its lowest eigenvalues)."""
     from lattice.dcone import hessian_lowest_eigenvalues
 
-    ev = hessian_lowest_eigenvalues(energy, x)
-    return [float(v) for v in ev], bool(ev[0] >= MIN_EIGENVALUE)
-
-
-def _solve(plan, method, gtol, C_p=None):
     over = [*plan["overrides"], f"solver.method={method}", f"solver.gtol={gtol}",
             f"solver.maxiter={plan['maxiter'][method]}"]
     if C_p is not None:  # the reference's calibrated rim: every run solves one problem
@@ -89,8 +91,11 @@ def _solve(plan, method, gtol, C_p=None):
         return dict(method=method, gtol=gtol, failed=repr(exc)), None
     wall = time.perf_counter() - t0
     c = result["curvature"]
-    lat, energy = _energy_of(scene, result)
-    ev, minimum = _at_minimum(energy, surface["points"])
+    ev = result["hessian_lowest_eigenvalues"]
+    if ev is None:
+        ev = hessian_lowest_eigenvalues(energy or _energy_of(scene, result)[1],
+                                        surface["points"])
+    ev, minimum = _at_minimum(ev)
     # the solver's own time (as LAMMPS' minimise time): not the measures after it
     run = dict(method=method, gtol=gtol, wall_seconds=result["solver_seconds"], run_seconds=wall,
                converged=bool(result["converged"] and minimum), at_minimum=minimum,
@@ -100,30 +105,39 @@ def _solve(plan, method, gtol, C_p=None):
                force_norm_inf=result["force_norm_inf"], energy=result["energy"]["total"],
                sector_int_K=c["sector_band"]["int_K"], rim_int_K=c["rim_region"]["int_K"],
                message=result["message"], C_p=result["parameters"]["C_p"])
-    return run, (scene, result, lat, energy, surface["points"])
+    return run, (scene, result, surface["points"])
+
+
+def _lammps_start(ref):
+    """Our developable start with the centre at the reference's final height."""
+    from lattice.dcone import developable_start
+
+    scene, result, lat = ref["scene"], ref["result"], ref["lattice"]
+    st = scene.start
+    x0 = developable_start(lat, result["parameters"]["R"], scene.push.deflection,
+                           result["z_contact"], st.fold_angle, scene.start_half_width(),
+                           st.noise, scene.seed)
+    x0[lat.centre] = (0.0, 0.0, result["z_centre"])
+    return x0
 
 
 def _solve_lammps(plan, style, gtol, ref):
-    """One LAMMPS minimisation from our developable start, centre held at the reference's."""
+    """One LAMMPS minimisation from ``ref["start"]``, the centre held there."""
     from compare.peer import lammps_minimize
-    from lattice.dcone import developable_start
+    from lattice.dcone import hessian_lowest_eigenvalues
 
-    scene, result, lat, energy, _ = ref
+    result, lat, energy = ref["result"], ref["lattice"], ref["energy"]
     p = result["parameters"]
-    st = scene.start
-    x0 = developable_start(lat, p["R"], scene.push.deflection, result["z_contact"],
-                           st.fold_angle, scene.start_half_width(), st.noise, scene.seed)
-    x0[lat.centre] = (0.0, 0.0, result["z_centre"])
     name = f"lammps-{style}"
     try:
         # LAMMPS stops on the 2-norm of the force vector: <= gtol implies ||F||_inf <= gtol
-        r = lammps_minimize(lat, x0, k=p["k"], J=p["J"], R=p["R"], C_p=p["C_p"],
+        r = lammps_minimize(lat, ref["start"], k=p["k"], J=p["J"], R=p["R"], C_p=p["C_p"],
                             fixed=[lat.centre], style=style, ftol=gtol, etol=0.0,
                             maxiter=plan["maxiter"]["lammps"],
                             maxeval=10 * plan["maxiter"]["lammps"])
     except Exception as exc:  # noqa: BLE001 - recorded, not dropped
         return dict(method=name, gtol=gtol, failed=repr(exc))
-    ev, minimum = _at_minimum(energy, r.positions)
+    ev, minimum = _at_minimum(hessian_lowest_eigenvalues(energy, r.positions))
     sector, rim = _measures(lat, r.positions, p["R"], result["epsilon"])
     return dict(method=name, gtol=gtol, wall_seconds=r.wall_seconds,
                 converged=bool(r.force_norm_inf <= gtol and minimum), at_minimum=minimum,
@@ -137,10 +151,9 @@ def energy_check(ref) -> dict:
     """Both codes' energies of the reference configuration (must agree to round-off)."""
     from compare.peer import lammps_energy
 
-    scene, result, lat, energy, x = ref
-    p = result["parameters"]
-    ours = float(sum(t.energy for t in energy.terms(x).values()))
-    theirs = lammps_energy(lat, x, k=p["k"], J=p["J"], R=p["R"], C_p=p["C_p"])
+    p, x = ref["result"]["parameters"], ref["positions"]
+    ours = float(sum(t.energy for t in ref["energy"].terms(x).values()))
+    theirs = lammps_energy(ref["lattice"], x, k=p["k"], J=p["J"], R=p["R"], C_p=p["C_p"])
     return dict(dcone=ours, lammps=theirs, relative_difference=abs(theirs - ours) / abs(ours))
 
 
@@ -155,15 +168,23 @@ def work_precision(out: Path, quick: bool = False, methods=("newton", "lbfgs", "
     plan = QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    ref, ref_state = _solve(plan, "newton", 1e-10)
-    cp = ref.get("C_p")
-    runs = [_solve(plan, m, g, cp)[0] for m in methods for g in plan["tolerances"]]
+    ref, solved = _solve(plan, "newton", 1e-10)
+    state = energy = None
+    if solved is not None:
+        # one lattice and energy (the reference's C_p) for every run's minimum check
+        scene, result, positions = solved
+        lat, energy = _energy_of(scene, result)
+        state = dict(scene=scene, result=result, positions=positions, lattice=lat,
+                     energy=energy)
+    runs = [_solve(plan, m, g, ref.get("C_p"), energy)[0]
+            for m in methods for g in plan["tolerances"]]
     if peers is None:
         peers = lammps_available()
     check = None
-    if peers and ref_state is not None:
-        check = energy_check(ref_state)
-        runs += [_solve_lammps(plan, s, g, ref_state) for s in LAMMPS_STYLES
+    if peers and state is not None:
+        check = energy_check(state)
+        state["start"] = _lammps_start(state)
+        runs += [_solve_lammps(plan, s, g, state) for s in LAMMPS_STYLES
                  for g in plan["tolerances"]]
     for r in runs:
         if "failed" in r or "failed" in ref:
@@ -257,13 +278,13 @@ def plate_work_precision(sizes=None, elements=None) -> list:
     for name, (kw, exact, kind) in plate_cases().items():
         for element in elements:
             runs = []
-            for s in sizes:
+            for s, h in zip(sizes, h_eff, strict=True):
                 model = PlateModel(**kw, element=element)
                 t0 = time.perf_counter()
                 plate = FvKPlate(meshes[s], model)
                 res = solve_plate(meshes[s], model, plate=plate)
                 wall = time.perf_counter() - t0
-                runs.append(dict(mesh_size=s, h_effective=h_eff[sizes.index(s)],
+                runs.append(dict(mesh_size=s, h_effective=h,
                                  dofs=int(plate.N), iterations=int(res.nit),
                                  wall_seconds=wall, converged=bool(res.success),
                                  w0=res.centre_deflection, energy=res.energy["total"],

@@ -137,7 +137,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
     from the previous solution (:func:`fem.points.transfer`); every projected
     start is first relaxed in-plane (:meth:`fem.plate.FvKPlate.relax_membrane`).
     ``res.levels`` lists every level's mesh size, dofs, iterations, seconds and
-    total energy (of the full sheet, as ``result.json`` reports it).
+    total energy (of the full sheet, as ``result.json`` reports it);
+    ``res.full_sheet`` is the factor (2 on a mirror half, else 1) to the full sheet.
     """
     import time
 
@@ -148,6 +149,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
     R = scene.rim.radius if scene.rim.enabled else None
     fs = scene.fem
     mirror = fs.symmetry == "mirror"
+    full = 2.0 if mirror else 1.0  # energies and the reaction of the full sheet
     eps = scene.push.deflection
     mat = plate_material(scene)
     levels = [] if mesh is not None else list(fs.continuation)
@@ -195,12 +197,13 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         # the energy per level: its change is the coarse level's resolution error
         history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=int(res.nit),
                             seconds=time.perf_counter() - t0, converged=bool(res.success),
-                            energy=float(res.energy["total"]) * (2.0 if mirror else 1.0)))
+                            energy=float(res.energy["total"]) * full))
         if not res.success:
             if level != fs.mesh_size:
                 res.message = f"{res.message} (continuation level fem.mesh_size = {level!r})"
             break
     res.levels = history
+    res.full_sheet = full
     return res, mat, k_rim
 
 
@@ -237,7 +240,7 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     curv = slope_map_curvature(plate, res.x)
     abs_K, K_vertex = curv["int_abs_K"], curv["K_vertex"]
     K_morley = _element_hessian_K(plate, res.x)
-    half = 2.0 if mirror else 1.0  # energies and the reaction of the full sheet
+    half = res.full_sheet
     if mirror:
         from fem.mesh import mirror_surface
 
