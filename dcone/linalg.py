@@ -220,13 +220,35 @@ def factorize(A: sp.spmatrix, backend: str = "auto", require_pd: bool = False) -
 
 
 def lowest_eigenvalues(
-    A: sp.spmatrix, k: int = 4, shift: float = 1e-6, backend: str = "auto", tol: float = 1e-10
+    A: sp.spmatrix, k: int = 4, shift: float = 1e-8, backend: str = "auto", tol: float = 1e-8,
+    max_shift: float = 1e12,
 ):
-    """The ``k`` eigenvalues of a sparse symmetric matrix nearest ``-shift``.
+    """The ``k`` lowest eigenvalues of a sparse symmetric matrix.
 
-    For a matrix that is positive semi-definite up to a few small or negative
-    eigenvalues, these are its lowest ones. Shift-invert Lanczos
-    (``scipy.sparse.linalg.eigsh``) on one factorisation of ``A + shift I``.
+    Shift-invert Lanczos (``scipy.sparse.linalg.eigsh``) about ``-s`` on one
+    factorisation of ``A + s I``. Where the backend can tell definiteness
+    (PARDISO's inertia, CHOLMOD's Cholesky; not SuperLU), ``s`` starts at
+    ``shift`` and is raised four-fold until ``A + s I`` is positive definite:
+    then every eigenvalue lies above ``-s`` and the ones nearest ``-s`` are the
+    lowest, a negative one included. (With a fixed shift
+    an eigenvalue far below ``-s`` would be farther from ``-s`` than the small
+    positive ones and be missed: a saddle taken for a minimum.) The first ``s``
+    sits below the soft modes of interest (1e-11 ... 1e-7 here), so their
+    images ``1 / (lambda + s)`` are well separated and Lanczos needs ~20
+    solves; ``s`` stays above PARDISO's pivot perturbation (1e-8 relative).
+
+    Parameters
+    ----------
+    A : (n, n) sparse symmetric matrix
+    k : int
+    shift : float
+        First shift ``s`` (units of A).
+    backend : str
+        Factorisation backend (:class:`SymmetricSolver`).
+    tol : float
+        Relative accuracy of the eigenvalues (``eigsh``).
+    max_shift : float
+        Give up (``SingularFactorization``) when ``s`` would exceed this.
 
     Returns
     -------
@@ -235,8 +257,19 @@ def lowest_eigenvalues(
     """
     n = A.shape[0]
     k = min(k, n - 1)
-    fac = factorize(A + shift * sp.eye(n, format="csr"), backend)
+    solver = SymmetricSolver(backend)
+    eye = sp.eye(n, format="csr")
+    s = shift
+    while True:
+        try:
+            fac = solver.factorize(A + s * eye, require_pd=True)
+            break
+        except NotPositiveDefinite:
+            s *= 4.0
+        if s > max_shift:
+            raise SingularFactorization(f"no shift up to {max_shift:g} makes the matrix definite")
     op = spla.LinearOperator((n, n), matvec=fac.solve, dtype=float)
-    vals, vecs = spla.eigsh(A, k=k, sigma=-shift, which="LM", OPinv=op, tol=tol)
+    vals, vecs = spla.eigsh(A, k=k, sigma=-s, which="LM", OPinv=op, tol=tol,
+                            ncv=min(n, max(2 * k + 4, 12)))
     order = np.argsort(vals)
     return vals[order], vecs[:, order]

@@ -82,3 +82,30 @@ def test_a_saddle_that_may_not_be_escaped_is_not_converged():
     assert not res.success and res.status == 6
     assert res.message == ("converged to a saddle point that could not be escaped "
                            "(lowest eigenvalue -2.000e+00 after 0 escapes)")
+
+
+@pytest.mark.parametrize("backend", ["pardiso", "cholmod"])
+def test_lowest_eigenvalues_find_a_deep_negative_one_beside_soft_modes(backend):
+    """A saddle whose negative eigenvalue (-1e-2) lies far below a cluster of
+    soft positive modes (1e-12 ... 1e-8, like the d-cone's): shift-invert about a
+    fixed small shift returns the soft modes and misses it; the shift raised
+    until the factorisation is definite must find it (SuperLU cannot tell
+    definiteness, so it is not in this test). Exact eigenvalues of a rotated
+    diagonal matrix."""
+    from dcone.linalg import available_backends, lowest_eigenvalues
+
+    if backend not in available_backends():
+        pytest.skip(f"{backend} not installed")
+    rng = np.random.default_rng(3)
+    exact = np.concatenate([[-1e-2, 1e-12, 1e-10, 1e-9, 1e-8], np.linspace(0.5, 4.0, 195)])
+    # a sparse orthogonal similarity: Givens rotations between neighbours
+    A = sp.diags(exact).tocsr()
+    for i in rng.permutation(199)[:60]:
+        c, s = np.cos(0.3), np.sin(0.3)
+        G = sp.identity(200, format="lil")
+        G[i, i], G[i, i + 1], G[i + 1, i], G[i + 1, i + 1] = c, -s, s, c
+        G = G.tocsr()
+        A = (G @ A @ G.T).tocsr()
+    vals, vecs = lowest_eigenvalues(A, 4, backend=backend)
+    np.testing.assert_allclose(vals, np.sort(exact)[:4], rtol=1e-6, atol=1e-13)
+    np.testing.assert_allclose(np.linalg.norm(A @ vecs - vecs * vals, axis=0), 0, atol=1e-10)
