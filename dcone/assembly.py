@@ -6,6 +6,16 @@ from collections.abc import Sequence
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
+
+
+@njit(cache=True)
+def _scatter_add(data, slot, values):  # pragma: no cover - compiled
+    """``data[slot[e]] += values[e]`` for every ``e`` with ``slot[e] >= 0``."""
+    for e in range(slot.shape[0]):
+        k = slot[e]
+        if k >= 0:
+            data[k] += values[e]
 
 
 def scatter_rows(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
@@ -22,9 +32,10 @@ def scatter_rows(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
 class BlockAssembler:
     """Sparse assembly of element Hessian blocks onto a fixed sparsity pattern.
 
-    The pattern (CSR indices and the map from every block entry to its slot) is
-    computed once from the element connectivity; each :meth:`assemble` is then a
-    single ``np.bincount``.
+    The pattern (CSR indices and the map from every block entry to its slot,
+    -1 for an entry on a fixed dof) is computed once from the element
+    connectivity; each :meth:`assemble` is then one compiled pass over the
+    blocks, with no temporary copies.
 
     Parameters
     ----------
@@ -62,9 +73,17 @@ class BlockAssembler:
             keep = (r >= 0) & (c >= 0)
             keeps.append(keep)
             keys.append(r[keep] * self.n + c[keep])
-        self._keeps = keeps
         key = np.concatenate(keys)
-        uniq, self._slot = np.unique(key, return_inverse=True)
+        uniq, slot = np.unique(key, return_inverse=True)
+        # per term, the slot of every block entry (-1: a fixed dof)
+        self._slots = []
+        start = 0
+        for keep in keeps:
+            full = -np.ones(keep.size, dtype=np.int64)
+            count = int(keep.sum())
+            full[keep] = slot[start:start + count]
+            start += count
+            self._slots.append(full)
         self._rows = uniq // self.n
         self.indices = (uniq % self.n).astype(np.int32)
         self.indptr = np.searchsorted(self._rows, np.arange(self.n + 1)).astype(np.int32)
@@ -74,6 +93,10 @@ class BlockAssembler:
 
     def assemble(self, blocks: Sequence[np.ndarray]) -> sp.csr_matrix:
         """Sum the blocks (same order as the connectivity) into a CSR matrix."""
-        vals = np.concatenate([b.reshape(-1)[k] for b, k in zip(blocks, self._keeps, strict=True)])
-        data = np.bincount(self._slot, weights=vals, minlength=self.nnz)
+        data = np.zeros(self.nnz)
+        for b, slot in zip(blocks, self._slots, strict=True):
+            values = np.ascontiguousarray(b, dtype=np.float64).reshape(-1)
+            if values.size != slot.size:
+                raise ValueError(f"blocks of {values.size} entries for a pattern of {slot.size}")
+            _scatter_add(data, slot, values)
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from dcone.assembly import scatter_rows
 
@@ -35,19 +36,6 @@ class Term:
     gradient: np.ndarray
     blocks: np.ndarray | None = None
     vertices: np.ndarray | None = None
-
-
-def _cross_matrix(v: np.ndarray) -> np.ndarray:
-    """[v]x such that [v]x w = v x w, shape (..., 3, 3)."""
-    z = np.zeros(v.shape[:-1])
-    return np.stack(
-        [
-            np.stack([z, -v[..., 2], v[..., 1]], -1),
-            np.stack([v[..., 2], z, -v[..., 0]], -1),
-            np.stack([-v[..., 1], v[..., 0], z], -1),
-        ],
-        -2,
-    )
 
 
 def stretching_energy(
@@ -89,23 +77,151 @@ def stretching_energy(
     return Term(energy, grad, blocks, edges)
 
 
-# y = P x maps the hinge's vertices (i, j, k, l) to its edge vectors
-# (a1, b1, a2, b2) = (xj - xi, xk - xi, xi - xj, xl - xj).
-_P = np.kron(
-    np.array(
-        [[-1, 1, 0, 0], [-1, 0, 1, 0], [1, -1, 0, 0], [0, -1, 0, 1]],
-        dtype=float,
-    ),
-    np.eye(3),
-)
+# The hinge's edge vectors y = (a1, b1, a2, b2) = (xj - xi, xk - xi, xi - xj, xl - xj)
+# are y_p = sum_v C[p, v] x_v over its vertices v = (i, j, k, l).
+_C = np.array([[-1, 1, 0, 0], [-1, 0, 1, 0], [1, -1, 0, 0], [0, -1, 0, 1]], dtype=np.float64)
+
+
+@njit(cache=True)
+def _bending_kernel(x, hinges, J, want_blocks, C):  # pragma: no cover - compiled
+    """Energy, gradient (N, 3) and (H, 12, 12) blocks of J sum (1 - n1.n2); one pass."""
+    nh = hinges.shape[0]
+    grad = np.zeros((x.shape[0], 3))
+    blocks = np.zeros((nh if want_blocks else 0, 12, 12))
+    y = np.empty((4, 3))
+    m = np.empty((2, 3))
+    nn = np.empty((2, 3))
+    s = np.empty(2)
+    gm = np.empty((2, 3))
+    fy = np.empty((4, 3))
+    hm = np.empty((2, 2, 3, 3))
+    jc = np.zeros((4, 3, 3))
+    hy = np.empty((4, 4, 3, 3))
+    tmp = np.empty((3, 3))
+    energy = 0.0
+    for h in range(nh):
+        vi, vj, vk, vl = hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3]
+        for c in range(3):
+            y[0, c] = x[vj, c] - x[vi, c]
+            y[1, c] = x[vk, c] - x[vi, c]
+            y[2, c] = x[vi, c] - x[vj, c]
+            y[3, c] = x[vl, c] - x[vj, c]
+        # m1 = a1 x b1, m2 = a2 x b2
+        for t in range(2):
+            a, b = 2 * t, 2 * t + 1
+            m[t, 0] = y[a, 1] * y[b, 2] - y[a, 2] * y[b, 1]
+            m[t, 1] = y[a, 2] * y[b, 0] - y[a, 0] * y[b, 2]
+            m[t, 2] = y[a, 0] * y[b, 1] - y[a, 1] * y[b, 0]
+            s[t] = np.sqrt(m[t, 0] ** 2 + m[t, 1] ** 2 + m[t, 2] ** 2)
+            for c in range(3):
+                nn[t, c] = m[t, c] / s[t]
+        f = nn[0, 0] * nn[1, 0] + nn[0, 1] * nn[1, 1] + nn[0, 2] * nn[1, 2]
+        energy += J * (1.0 - f)
+        # g_t = d f / d m_t
+        for c in range(3):
+            gm[0, c] = (nn[1, c] - f * nn[0, c]) / s[0]
+            gm[1, c] = (nn[0, c] - f * nn[1, c]) / s[1]
+        # d f / d a = b x g, d f / d b = g x a (for each triangle)
+        for t in range(2):
+            a, b = 2 * t, 2 * t + 1
+            g0, g1, g2 = gm[t, 0], gm[t, 1], gm[t, 2]
+            fy[a, 0] = y[b, 1] * g2 - y[b, 2] * g1
+            fy[a, 1] = y[b, 2] * g0 - y[b, 0] * g2
+            fy[a, 2] = y[b, 0] * g1 - y[b, 1] * g0
+            fy[b, 0] = g1 * y[a, 2] - g2 * y[a, 1]
+            fy[b, 1] = g2 * y[a, 0] - g0 * y[a, 2]
+            fy[b, 2] = g0 * y[a, 1] - g1 * y[a, 0]
+        verts = (vi, vj, vk, vl)
+        for v in range(4):
+            for c in range(3):
+                acc = 0.0
+                for p in range(4):
+                    acc += C[p, v] * fy[p, c]
+                grad[verts[v], c] -= J * acc
+        if not want_blocks:
+            continue
+        # Hessian of f in (m1, m2)
+        for r in range(3):
+            for c in range(3):
+                e = 1.0 if r == c else 0.0
+                n11 = nn[0, r] * nn[0, c]
+                n22 = nn[1, r] * nn[1, c]
+                n12 = nn[0, r] * nn[1, c]
+                n21 = nn[1, r] * nn[0, c]
+                hm[0, 0, r, c] = (3 * f * n11 - n12 - n21 - f * e) / (s[0] * s[0])
+                hm[1, 1, r, c] = (3 * f * n22 - n21 - n12 - f * e) / (s[1] * s[1])
+                hm[0, 1, r, c] = (e - n11 - n22 + f * n12) / (s[0] * s[1])
+                hm[1, 0, c, r] = hm[0, 1, r, c]
+        # d m_t / d a = -[b]x, d m_t / d b = [a]x
+        for t in range(2):
+            a, b = 2 * t, 2 * t + 1
+            jc[a, 0, 1], jc[a, 0, 2] = y[b, 2], -y[b, 1]
+            jc[a, 1, 0], jc[a, 1, 2] = -y[b, 2], y[b, 0]
+            jc[a, 2, 0], jc[a, 2, 1] = y[b, 1], -y[b, 0]
+            jc[b, 0, 1], jc[b, 0, 2] = -y[a, 2], y[a, 1]
+            jc[b, 1, 0], jc[b, 1, 2] = y[a, 2], -y[a, 0]
+            jc[b, 2, 0], jc[b, 2, 1] = -y[a, 1], y[a, 0]
+        # hy[p, q] = jc[p]^T hm[t(p), t(q)] jc[q]
+        for p in range(4):
+            for q in range(4):
+                tp, tq = p // 2, q // 2
+                for r in range(3):
+                    for c in range(3):
+                        acc = 0.0
+                        for k2 in range(3):
+                            acc += hm[tp, tq, r, k2] * jc[q, k2, c]
+                        tmp[r, c] = acc
+                for r in range(3):
+                    for c in range(3):
+                        acc = 0.0
+                        for k2 in range(3):
+                            acc += jc[p, k2, r] * tmp[k2, c]
+                        hy[p, q, r, c] = acc
+        # curvature of (a, b) -> a x b contracted with g: d2/da db = -[g]x
+        for t in range(2):
+            a, b = 2 * t, 2 * t + 1
+            g0, g1, g2 = gm[t, 0], gm[t, 1], gm[t, 2]
+            hy[a, b, 0, 1] += g2
+            hy[a, b, 0, 2] -= g1
+            hy[a, b, 1, 0] -= g2
+            hy[a, b, 1, 2] += g0
+            hy[a, b, 2, 0] += g1
+            hy[a, b, 2, 1] -= g0
+            for r in range(3):
+                for c in range(3):
+                    hy[b, a, r, c] = hy[a, b, c, r]
+        # blocks = -J C^T hy C over the vertex blocks
+        for v in range(4):
+            for w in range(4):
+                for r in range(3):
+                    for c in range(3):
+                        acc = 0.0
+                        for p in range(4):
+                            cpv = C[p, v]
+                            if cpv == 0.0:
+                                continue
+                            for q in range(4):
+                                cqw = C[q, w]
+                                if cqw != 0.0:
+                                    acc += cpv * cqw * hy[p, q, r, c]
+                        blocks[h, 3 * v + r, 3 * w + c] = -J * acc
+    return energy, grad, blocks
 
 
 def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = False) -> Term:
     r"""Dihedral energy :math:`E_b = J\sum_{\rm hinges}(1 - \hat n_1\cdot\hat n_2)`.
 
     For the hinge ``(i, j, k, l)`` the normals are those of the triangles
-    ``(i, j, k)`` and ``(j, i, l)``: :math:`m_1 = (x_j - x_i)\times(x_k - x_i)`,
-    :math:`m_2 = (x_i - x_j)\times(x_l - x_j)`, :math:`\hat n = m/|m|`.
+    ``(i, j, k)`` and ``(j, i, l)``: :math:`m_1 = a_1\times b_1`,
+    :math:`m_2 = a_2\times b_2` with :math:`a_1 = x_j - x_i`, :math:`b_1 = x_k - x_i`,
+    :math:`a_2 = x_i - x_j`, :math:`b_2 = x_l - x_j`, and :math:`\hat n = m/|m|`.
+    With :math:`f = \hat n_1\cdot\hat n_2` and :math:`s_t = |m_t|`:
+    :math:`\partial f/\partial m_1 = (\hat n_2 - f\hat n_1)/s_1` (and 1 <-> 2),
+    :math:`\partial f/\partial a = b\times g`, :math:`\partial f/\partial b = g\times a`;
+    the Hessian is :math:`J_m^T (\partial^2 f/\partial m^2) J_m` plus the
+    curvature of :math:`(a, b)\mapsto a\times b` contracted with
+    :math:`g = \partial f/\partial m` (:math:`\partial^2/\partial a\,\partial b = -[g]_\times`).
+    Computed in one compiled pass over the hinges (numba).
 
     Parameters
     ----------
@@ -116,55 +232,12 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
     hessian : bool
         Also return the (H, 12, 12) Hessian blocks.
     """
-    xi, xj, xk, xl = (x[hinges[:, c]] for c in range(4))
-    a1, b1 = xj - xi, xk - xi
-    a2, b2 = xi - xj, xl - xj
-    m1 = np.cross(a1, b1)
-    m2 = np.cross(a2, b2)
-    s1 = np.linalg.norm(m1, axis=1)
-    s2 = np.linalg.norm(m2, axis=1)
-    n1 = m1 / s1[:, None]
-    n2 = m2 / s2[:, None]
-    f = np.einsum("hc,hc->h", n1, n2)
-    energy = J * float(np.sum(1.0 - f))
-    g1 = (n2 - f[:, None] * n1) / s1[:, None]  # d f / d m1
-    g2 = (n1 - f[:, None] * n2) / s2[:, None]
-    # d f / d (a1, b1, a2, b2)
-    fa1, fb1 = np.cross(b1, g1), np.cross(g1, a1)
-    fa2, fb2 = np.cross(b2, g2), np.cross(g2, a2)
-    dfi = -fa1 - fb1 + fa2
-    dfj = fa1 - fa2 - fb2
-    grad = scatter_rows(hinges.T, -J * np.concatenate([dfi, dfj, fb1, fb2]), len(x))
+    energy, grad, blocks = _bending_kernel(np.ascontiguousarray(x, dtype=np.float64),
+                                           np.ascontiguousarray(hinges, dtype=np.int64),
+                                           float(J), bool(hessian), _C)
     if not hessian:
-        return Term(energy, grad)
-    nh = len(hinges)
-    eye = np.eye(3)
-    n11 = n1[:, :, None] * n1[:, None, :]
-    n22 = n2[:, :, None] * n2[:, None, :]
-    n12 = n1[:, :, None] * n2[:, None, :]
-    n21 = np.swapaxes(n12, 1, 2)
-    fc = f[:, None, None]
-    hm = np.empty((nh, 6, 6))
-    hm[:, :3, :3] = (3 * fc * n11 - n12 - n21 - fc * eye) / (s1**2)[:, None, None]
-    hm[:, 3:, 3:] = (3 * fc * n22 - n21 - n12 - fc * eye) / (s2**2)[:, None, None]
-    h12 = (eye - n11 - n22 + fc * n12) / (s1 * s2)[:, None, None]
-    hm[:, :3, 3:] = h12
-    hm[:, 3:, :3] = np.swapaxes(h12, 1, 2)
-    # Jacobian of (m1, m2) with respect to y = (a1, b1, a2, b2)
-    jm = np.zeros((nh, 6, 12))
-    jm[:, :3, 0:3] = -_cross_matrix(b1)
-    jm[:, :3, 3:6] = _cross_matrix(a1)
-    jm[:, 3:, 6:9] = -_cross_matrix(b2)
-    jm[:, 3:, 9:12] = _cross_matrix(a2)
-    hy = np.einsum("hki,hkl,hlj->hij", jm, hm, jm, optimize=True)
-    # curvature of the bilinear map (a, b) -> a x b contracted with g
-    g1x, g2x = _cross_matrix(g1), _cross_matrix(g2)
-    hy[:, 0:3, 3:6] -= g1x
-    hy[:, 3:6, 0:3] += g1x
-    hy[:, 6:9, 9:12] -= g2x
-    hy[:, 9:12, 6:9] += g2x
-    blocks = -J * (_P.T @ hy @ _P)
-    return Term(energy, grad, blocks, hinges)
+        return Term(float(energy), grad)
+    return Term(float(energy), grad, blocks, hinges)
 
 
 def rim_potential(
