@@ -79,6 +79,9 @@ class DconeEnergy:
         Width of the paper's centring factor G.
     centre_position : (3,) array
         Position of the centre vertex in deflection mode.
+    assembler : BlockAssembler, optional
+        The Hessian's sparsity pattern from an earlier energy on the same
+        lattice and mode (building it is ~1 s at R_p = 60).
     """
 
     lattice: Lattice
@@ -90,6 +93,7 @@ class DconeEnergy:
     force: float | None = None
     xi: float = 0.1
     centre_position: np.ndarray | None = None
+    assembler: BlockAssembler | None = None
 
     def __post_init__(self):
         n = self.lattice.n_vertices
@@ -100,7 +104,10 @@ class DconeEnergy:
         conn = [self.lattice.edges, self.lattice.hinges, np.arange(n)[:, None]]
         if self.force is not None:
             conn.append(np.array([[self.lattice.centre]]))
-        self.assembler = BlockAssembler(conn, n, 3, self.free)
+        reuse = self.assembler
+        if reuse is None or reuse.n != int(self.free.sum()) or \
+                not np.array_equal(reuse.free, self.free) or len(reuse._slots) != len(conn):
+            self.assembler = BlockAssembler(conn, n, 3, self.free)
 
     def positions(self, u: np.ndarray, base: np.ndarray) -> np.ndarray:
         """Full (N, 3) positions from the free vector ``u``; fixed dofs from ``base``."""
@@ -436,13 +443,15 @@ def solve_dcone(
     settled = False
     total = dict(nit=0, nfev=0, nhev=0)
     res = None
+    pattern = None  # the Hessian's sparsity pattern, shared by every pass
     for outer in range(max_outer):
         if epsilon is not None:
             centre = np.array([0.0, 0.0, z_contact + epsilon * R])
             x[lattice.centre] = centre
         else:
             centre = None
-        energy = DconeEnergy(lattice, R, cp, k, J, a, force, xi, centre)
+        energy = DconeEnergy(lattice, R, cp, k, J, a, force, xi, centre, pattern)
+        pattern = energy.assembler
         u0 = x.reshape(-1)[energy.free]
 
         def cb(info, outer=outer, energy=energy, base=x, zcont=z_contact):

@@ -87,7 +87,7 @@ def _bending_kernel(x, hinges, J, want_blocks, C):  # pragma: no cover - compile
     """Energy, gradient (N, 3) and (H, 12, 12) blocks of J sum (1 - n1.n2); one pass."""
     nh = hinges.shape[0]
     grad = np.zeros((x.shape[0], 3))
-    blocks = np.zeros((nh if want_blocks else 0, 12, 12))
+    blocks = np.empty((nh if want_blocks else 0, 12, 12))
     y = np.empty((4, 3))
     m = np.empty((2, 3))
     nn = np.empty((2, 3))
@@ -97,6 +97,7 @@ def _bending_kernel(x, hinges, J, want_blocks, C):  # pragma: no cover - compile
     hm = np.empty((2, 2, 3, 3))
     jc = np.zeros((4, 3, 3))
     hy = np.empty((4, 4, 3, 3))
+    tc = np.empty((4, 4, 3, 3))
     tmp = np.empty((3, 3))
     energy = 0.0
     for h in range(nh):
@@ -190,21 +191,26 @@ def _bending_kernel(x, hinges, J, want_blocks, C):  # pragma: no cover - compile
             for r in range(3):
                 for c in range(3):
                     hy[b, a, r, c] = hy[a, b, c, r]
-        # blocks = -J C^T hy C over the vertex blocks
-        for v in range(4):
-            for w in range(4):
-                for r in range(3):
-                    for c in range(3):
-                        acc = 0.0
-                        for p in range(4):
-                            cpv = C[p, v]
-                            if cpv == 0.0:
-                                continue
-                            for q in range(4):
-                                cqw = C[q, w]
-                                if cqw != 0.0:
-                                    acc += cpv * cqw * hy[p, q, r, c]
-                        blocks[h, 3 * v + r, 3 * w + c] = -J * acc
+        # blocks = -J C^T hy C over the vertex blocks, C's columns written out:
+        # x_i enters y as (-a1, -b1, +a2), x_j as (+a1, -a2, -b2), x_k as b1, x_l as b2
+        for p in range(4):
+            for r in range(3):
+                for c in range(3):
+                    ha1, hb1, ha2, hb2 = hy[p, 0, r, c], hy[p, 1, r, c], hy[p, 2, r, c], \
+                        hy[p, 3, r, c]
+                    tc[p, 0, r, c] = -ha1 - hb1 + ha2
+                    tc[p, 1, r, c] = ha1 - ha2 - hb2
+                    tc[p, 2, r, c] = hb1
+                    tc[p, 3, r, c] = hb2
+        for w in range(4):
+            for r in range(3):
+                for c in range(3):
+                    ta1, tb1, ta2, tb2 = tc[0, w, r, c], tc[1, w, r, c], tc[2, w, r, c], \
+                        tc[3, w, r, c]
+                    blocks[h, r, 3 * w + c] = -J * (-ta1 - tb1 + ta2)
+                    blocks[h, 3 + r, 3 * w + c] = -J * (ta1 - ta2 - tb2)
+                    blocks[h, 6 + r, 3 * w + c] = -J * tb1
+                    blocks[h, 9 + r, 3 * w + c] = -J * tb2
     return energy, grad, blocks
 
 
