@@ -50,7 +50,6 @@ def newton_minimize(
     eig_tol: float = 1e-10,
     max_escapes: int = 5,
     max_chord: int = 8,
-    chord_ratio: float = 0.7,
     callback: Callable | None = None,
 ) -> OptimizeResult:
     """Minimise ``fun`` by a shifted Newton method.
@@ -79,8 +78,12 @@ def newton_minimize(
         Saddle escapes tried before giving up (status 6).
     max_chord : int
         After each Newton step, up to this many chord steps that reuse the
-        factorisation; one is taken only if it satisfies the Armijo condition and
-        reduces ``||g||_inf`` by at least ``chord_ratio`` (0 disables them).
+        factorisation, each backtracked (step 1, 1/2, 1/4) to the Armijo
+        condition; the first that cannot descend ends them (0 disables them).
+        A chord step costs one solve and one to three gradients (~0.05 s on the
+        paper lattice against ~0.4 s for a Newton step), and in the slow tail
+        along the d-cone's soft, anharmonic modes a stale Hessian's direction
+        descends about as well as a fresh one.
     callback : callable, optional
         ``callback(info)`` after each iteration with a dict (``iteration``,
         ``energy``, ``gradient_norm``, ``shift``, ``step``); returning True stops.
@@ -236,8 +239,7 @@ def newton_minimize(
                 status = 5
                 f, g = ft, gt
                 break
-        # chord steps: reuse the factorisation while each step still descends
-        # and at least halves ||g||_inf (cheap: one gradient and one solve)
+        # chord steps: reuse the factorisation while a backtracked step descends
         chord_f, chord_g = ft, gt
         for _ in range(max_chord):
             gn_c = float(np.max(np.abs(chord_g)))
@@ -253,15 +255,18 @@ def newton_minimize(
             slope = float(chord_g @ pc)
             if slope >= 0:
                 break
-            fc, gc = fun(x + pc, 1)
-            nfev += 1
-            njev += 1
-            if not finite(fc, gc):
-                break
+            step = None
             slack = 1e-13 * (abs(chord_f) + 1.0)
-            if fc > chord_f + 1e-4 * slope + slack or np.max(np.abs(gc)) > chord_ratio * gn_c:
+            for t in (1.0, 0.5, 0.25):
+                fc, gc = fun(x + t * pc, 1)
+                nfev += 1
+                njev += 1
+                if finite(fc, gc) and fc <= chord_f + 1e-4 * t * slope + slack:
+                    step = t * pc
+                    break
+            if step is None:
                 break
-            x = x + pc
+            x = x + step
             chord_f, chord_g = fc, gc
             nchord += 1
     else:

@@ -46,10 +46,17 @@ def test_small_dcone_is_mirror_symmetric_about_its_buckled_axis(small):
 
 
 def test_force_mode_at_the_reaction_force_reproduces_the_state(small):
-    lat, res = small
+    lat, res0 = small
+    # at gtol = 1e-8 the soft mode (lowest non-zero eigenvalue ~7e-8 k) leaves
+    # the state free by ~gtol / lambda ~ 0.15 (norm) along it, and the two modes
+    # stop at different points of that freedom (1e-2 a apart, epsilon 3e-5
+    # apart, measured): compare both at gtol = 1e-10 instead
+    res = solve_dcone(lat, **SCENE, gtol=1e-10, C_p=res0.C_p, x0=res0.positions)
+    assert res.success, res.message
     rf = solve_dcone(lat, R=SCENE["R"], h=SCENE["h"], force=res.push_force, C_p=res.C_p,
-                     x0=res.positions)
+                     x0=res.positions, gtol=1e-10)
     assert rf.success, rf.message
+    # measured 2.8e-7
     assert rf.epsilon == pytest.approx(res.epsilon, rel=1e-5)
     # equal up to the zero mode (rotation about the axis) and a tiny drift of the
     # centre (force mode: G only confines it): align in the plane first
@@ -58,9 +65,9 @@ def test_force_mode_at_the_reaction_force_reproduces_the_state(small):
     m = (a[:, :2] - ca).T @ (b[:, :2] - cb)
     u, _, vt = np.linalg.svd(m)
     a[:, :2] = (a[:, :2] - ca) @ (u @ vt) + cb
-    # the flap's soft mode (lowest non-zero eigenvalue ~7e-8 k) turns force
-    # differences of ~1e-10 into displacements of ~1e-3 a: 1.5e-3 measured
-    assert np.abs(a - b).max() < 5e-3
+    # measured 3.8e-5 a
+    assert np.abs(a - b).max() < 1e-3
+    # measured 2.5e-7
     assert rf.energy["stretch"] + rf.energy["bend"] == pytest.approx(
         res.energy["stretch"] + res.energy["bend"], rel=1e-5)
 
