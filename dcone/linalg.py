@@ -3,9 +3,11 @@
 Backends, fastest first:
 
 ``pardiso``
-    MKL PARDISO through ``pypardiso`` (symmetric indefinite, ``mtype=-2``). It
-    reports the inertia (numbers of positive and negative pivots), which the
-    Newton minimiser uses to detect an indefinite Hessian.
+    MKL PARDISO through ``pypardiso``: Cholesky (``mtype=2``) where a positive
+    definite matrix is required -- it fails on an indefinite one, which is the
+    Newton minimiser's test of its shift -- and the symmetric-indefinite LDL^T
+    (``mtype=-2``) otherwise, which reports the inertia (numbers of positive
+    and negative pivots).
 ``cholmod``
     CHOLMOD through ``cholespy``: Cholesky, so positive definiteness is known
     from whether it succeeds.
@@ -124,8 +126,8 @@ class SymmetricSolver:
         self.backend = available_backends()[0] if backend == "auto" else backend
         if self.backend not in ("pardiso", "cholmod", "splu"):
             raise ValueError(f"unknown factorisation backend {backend!r}")
-        self._solver = None
-        self._pattern = None
+        self._solvers = {}  # PARDISO workspace per matrix type
+        self._patterns = {}
         self.n_analyses = 0
         self.n_factorizations = 0
 
@@ -176,34 +178,43 @@ class SymmetricSolver:
     def _factorize_pardiso(self, A, n, require_pd):
         from pypardiso.pardiso_wrapper import PyPardisoError
 
+        # a definiteness test by Cholesky (mtype 2; fails with error -4 on an
+        # indefinite matrix, ~1/3 cheaper than the LDL^T), else the symmetric-
+        # indefinite LDL^T with its inertia (mtype -2); one workspace each
+        mtype = 2 if require_pd else -2
         upper = sp.triu(A, format="csr")
         upper.sort_indices()
-        if self._solver is None:
-            self._solver = _pardiso_solver()
-        solver = self._solver
+        solver = self._solvers.get(mtype)
+        if solver is None:
+            solver = self._solvers[mtype] = _pardiso_solver()
+            solver.set_matrix_type(mtype)
         solver._check_A(upper)
-        pattern = (upper.indptr, upper.indices)
+        old = self._patterns.get(mtype)
         same = (
-            self._pattern is not None
-            and len(self._pattern[1]) == len(upper.indices)
-            and np.array_equal(self._pattern[0], upper.indptr)
-            and np.array_equal(self._pattern[1], upper.indices)
+            old is not None
+            and len(old[1]) == len(upper.indices)
+            and np.array_equal(old[0], upper.indptr)
+            and np.array_equal(old[1], upper.indices)
         )
         rhs = np.zeros((n, 1))
         try:
             if not same:
                 solver.set_phase(11)
                 solver._call_pardiso(upper, rhs)
-                self._pattern = (pattern[0].copy(), pattern[1].copy())
+                self._patterns[mtype] = (upper.indptr.copy(), upper.indices.copy())
                 self.n_analyses += 1
             solver.set_phase(22)
             solver._call_pardiso(upper, rhs)
         except PyPardisoError as exc:
-            self._pattern = None
+            if mtype == 2 and exc.value == -4:
+                raise NotPositiveDefinite("Cholesky factorisation met a non-positive pivot") \
+                    from exc
+            self._patterns.pop(mtype, None)
             raise SingularFactorization(f"PARDISO factorisation failed: {exc}") from exc
-        n_pos, n_neg = int(solver.iparm[21]), int(solver.iparm[22])
-        if require_pd and (n_neg > 0 or n_pos < n):
-            raise NotPositiveDefinite(f"matrix has {n_neg} negative pivots")
+        if mtype == 2:
+            n_pos, n_neg = n, 0
+        else:
+            n_pos, n_neg = int(solver.iparm[21]), int(solver.iparm[22])
         token = self.n_factorizations
 
         def solve(b, solver=solver, upper=upper, token=token):
@@ -215,8 +226,7 @@ class SymmetricSolver:
         return Factorization("pardiso", solve, n_pos, n_neg)
 
     def __del__(self):
-        solver = getattr(self, "_solver", None)
-        if solver is not None:
+        for solver in getattr(self, "_solvers", {}).values():
             try:
                 solver.free_memory(everything=True)
             except Exception:  # noqa: BLE001 - interpreter shutdown

@@ -74,9 +74,12 @@ def test_rim_penalty_is_unilateral():
     up = solve_plate(mesh, PlateModel(**base, deflection=0.01))
     w_rim = up.x[up.plate.w_nodal[np.unique(mesh.rim_edges)]]
     assert up.success and w_rim.max() < 1e-6 and up.reaction > 0
-    # pushed down: the sheet leaves the rim, no rim force, no energy
+    # pushed down: the sheet leaves the rim, no rim force, no energy -- up to
+    # round-off: a rigid tilt about a rim point is free, and a rim node left at
+    # w ~ 4e-16 (measured) costs 1e6 x (4e-16)^2 ~ 1e-25 (measured 6e-28)
     down = solve_plate(mesh, PlateModel(**base, deflection=-0.01))
-    assert down.energy["rim"] == 0.0
+    assert down.energy["rim"] < 1e-20
+    assert abs(down.reaction) < 1e-9
 
 
 def test_vectorised_assembly_equals_the_scikit_fem_forms():
