@@ -18,17 +18,6 @@ def _scatter_add(data, slot, values):  # pragma: no cover - compiled
             data[k] += values[e]
 
 
-def scatter_rows(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
-    """``out[index[k]] += values[k]`` for rows of ``values`` (K, d) -> (n, d).
-
-    One ``np.bincount`` per column: several times faster than ``np.add.at``.
-    """
-    index = np.asarray(index).ravel()
-    values = np.asarray(values).reshape(len(index), -1)
-    return np.stack([np.bincount(index, values[:, c], minlength=n)
-                     for c in range(values.shape[1])], axis=1)
-
-
 class BlockAssembler:
     """Sparse assembly of element Hessian blocks onto a fixed sparsity pattern.
 

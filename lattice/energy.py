@@ -15,8 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from dcone.assembly import scatter_rows
-
 
 @dataclass(frozen=True)
 class Term:
@@ -38,10 +36,47 @@ class Term:
     vertices: np.ndarray | None = None
 
 
+@njit(cache=True)
+def _stretching_kernel(x, edges, k, a, want_blocks):  # pragma: no cover - compiled
+    """Energy, gradient (N, 3) and (E, 6, 6) blocks of (k/2) sum (|r_i - r_j| - a)^2."""
+    ne = edges.shape[0]
+    grad = np.zeros((x.shape[0], 3))
+    blocks = np.empty((ne if want_blocks else 0, 6, 6))
+    d = np.empty(3)
+    energy = 0.0
+    for e in range(ne):
+        i, j = edges[e, 0], edges[e, 1]
+        for c in range(3):
+            d[c] = x[j, c] - x[i, c]
+        length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        stretch = length - a
+        energy += 0.5 * k * stretch * stretch
+        for c in range(3):
+            f = k * stretch * d[c] / length
+            grad[j, c] += f
+            grad[i, c] -= f
+        if want_blocks:
+            ratio = 1.0 - a / length
+            for r in range(3):
+                for c in range(3):
+                    uu = d[r] * d[c] / (length * length)
+                    kb = k * (uu + ratio * ((1.0 if r == c else 0.0) - uu))
+                    blocks[e, r, c] = kb
+                    blocks[e, 3 + r, 3 + c] = kb
+                    blocks[e, r, 3 + c] = -kb
+                    blocks[e, 3 + r, c] = -kb
+    return energy, grad, blocks
+
+
 def stretching_energy(
     x: np.ndarray, edges: np.ndarray, k: float = 1.0, a: float = 1.0, hessian: bool = False
 ) -> Term:
     r"""Spring energy :math:`E_s = \frac{k}{2}\sum_{\langle ij\rangle}(|r_i - r_j| - a)^2`.
+
+    With :math:`d = r_j - r_i`, :math:`\ell = |d|`, :math:`u = d/\ell`: the force
+    on j is :math:`-k(\ell - a)u`, and the edge's Hessian block is
+    :math:`k[uu^T + (1 - a/\ell)(I - uu^T)]` on (j, j) and (i, i), its negative on
+    (i, j). One compiled pass over the edges (numba).
 
     Parameters
     ----------
@@ -56,25 +91,12 @@ def stretching_energy(
     hessian : bool
         Also return the (E, 6, 6) Hessian blocks.
     """
-    i, j = edges[:, 0], edges[:, 1]
-    d = x[j] - x[i]
-    length = np.linalg.norm(d, axis=1)
-    stretch = length - a
-    energy = 0.5 * k * float(stretch @ stretch)
-    u = d / length[:, None]
-    f = (k * stretch)[:, None] * u
-    grad = scatter_rows(np.concatenate([j, i]), np.concatenate([f, -f]), len(x))
+    energy, grad, blocks = _stretching_kernel(np.ascontiguousarray(x, dtype=np.float64),
+                                              np.ascontiguousarray(edges, dtype=np.int64),
+                                              float(k), float(a), bool(hessian))
     if not hessian:
-        return Term(energy, grad)
-    uu = u[:, :, None] * u[:, None, :]
-    ratio = (1.0 - a / length)[:, None, None]
-    kb = k * (uu + ratio * (np.eye(3) - uu))
-    blocks = np.empty((len(edges), 6, 6))
-    blocks[:, :3, :3] = kb
-    blocks[:, 3:, 3:] = kb
-    blocks[:, :3, 3:] = -kb
-    blocks[:, 3:, :3] = -kb
-    return Term(energy, grad, blocks, edges)
+        return Term(float(energy), grad)
+    return Term(float(energy), grad, blocks, edges)
 
 
 # The hinge's edge vectors y = (a1, b1, a2, b2) = (xj - xi, xk - xi, xi - xj, xl - xj)
