@@ -33,6 +33,7 @@ METHODS = ("newton", "cg", "lbfgs")
 
 THROUGH_RIM = 1.0  # force mode: a centre this far (x R) past the contact height went through
 LOST_CONTACT = 3.0  # a shortest rim distance beyond this x rim.distance is no contact
+NEAR = 10.0  # deflection mode: within NEAR x eps_tol of epsilon the passes solve to gtol
 
 
 def hinge_stiffness(h: float, k: float = 1.0, a: float = 1.0) -> float:
@@ -352,7 +353,7 @@ def solve_dcone(
     width: float = 0.7,
     noise: float = 1e-3,
     x0: np.ndarray | None = None,
-    max_outer: int = 12,
+    max_outer: int = 20,
     pass_gtol: float = 1e-6,
     eps_tol: float = 1e-4,
     distance_tol: float = 0.05,
@@ -441,6 +442,7 @@ def solve_dcone(
     through = [None]  # force mode: the deflection at which the sheet ran through the rim
     prev = None  # (centre height, measured epsilon) of the previous pass
     settled = False
+    near = False  # C_p settled and epsilon within NEAR x eps_tol: passes go to gtol
     total = dict(nit=0, nfev=0, nhev=0)
     res = None
     pattern = None  # the Hessian's sparsity pattern, shared by every pass
@@ -465,10 +467,14 @@ def solve_dcone(
             if callback is not None:
                 return callback(dict(info, outer=outer))
 
-        # passes that still move C_p or the centre stop early and skip the
-        # eigenvalue check; the last pass, at settled parameters, is exact
+        # passes that still move C_p or the centre far stop early and skip the
+        # eigenvalue check; the last pass, at settled parameters, is exact. Near
+        # the end the passes solve to gtol too: at pass_gtol the soft modes are
+        # pinned only to ~pass_gtol / lambda, which moves the measured epsilon
+        # by ~1e-4 from pass to pass -- as much as eps_tol -- and the secant on
+        # the centre height would chase that noise
         final = settled or outer == max_outer - 1
-        tol = gtol if final else max(gtol, pass_gtol)
+        tol = gtol if final or near else max(gtol, pass_gtol)
         res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, final)
         x = energy.positions(res.x, x)
         for key in total:
@@ -487,6 +493,7 @@ def solve_dcone(
         if calibrate and abs(contact["min_distance"] - rim_distance) > distance_tol * rim_distance:
             cp *= (rim_distance / contact["min_distance"]) ** 9
             done = settled = False
+        near = settled and (epsilon is None or abs(eps_meas - epsilon) <= NEAR * eps_tol * epsilon)
         if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * epsilon:
             # secant on the centre height: the contact height follows it partly
             z1 = x[lattice.centre, 2]
