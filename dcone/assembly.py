@@ -45,40 +45,52 @@ class BlockAssembler:
         dofs_per_vertex: int = 3,
         free: np.ndarray | None = None,
     ):
-        nd = n_vertices * dofs_per_vertex
+        d = int(dofs_per_vertex)
+        nd = n_vertices * d
         free = np.ones(nd, dtype=bool) if free is None else np.asarray(free, dtype=bool)
-        index = -np.ones(nd, dtype=np.int64)
-        index[free] = np.arange(int(free.sum()))
         self.n = int(free.sum())
         self.free = free
-        keys, keeps = [], []
-        ar = np.arange(dofs_per_vertex)
-        for conn in connectivity:
-            conn = np.asarray(conn, dtype=np.int64)
-            dofs = (dofs_per_vertex * conn[:, :, None] + ar).reshape(len(conn), -1)
-            fd = index[dofs]
-            r = np.broadcast_to(fd[:, :, None], fd.shape + fd.shape[1:]).ravel()
-            c = np.broadcast_to(fd[:, None, :], fd.shape + fd.shape[1:]).ravel()
-            keep = (r >= 0) & (c >= 0)
-            keeps.append(keep)
-            keys.append(r[keep] * self.n + c[keep])
-        key = np.concatenate(keys)
-        uniq, slot = np.unique(key, return_inverse=True)
-        # per term, the slot of every block entry (-1: a fixed dof)
+        index = -np.ones(nd, dtype=np.int64)
+        index[free] = np.arange(self.n)
+        # the vertex-pair pattern: one sort over the B_t n_t^2 vertex pairs
+        # (d^2 = 9 times fewer keys than the dof pairs)
+        conns = [np.asarray(c, dtype=np.int64).reshape(len(c), -1) for c in connectivity]
+        keys = np.concatenate([(c[:, :, None] * n_vertices + c[:, None, :]).ravel()
+                               for c in conns])
+        vuniq, vslot = np.unique(keys, return_inverse=True)
+        vcol = vuniq % n_vertices
+        vptr = np.searchsorted(vuniq // n_vertices, np.arange(n_vertices + 1))
+        deg = np.diff(vptr)
+        # the pattern over all dofs, in CSR order: vertex row p, dof i, then its
+        # neighbours q ascending, dof j; dof row (p, i) starts at
+        # d^2 vptr[p] + i d deg[p], and (q, j) sits d (slot(p, q) - vptr[p]) + j into it
+        row_start = d * d * vptr[:-1, None] + np.arange(d)[None, :] * (d * deg)[:, None]
+        pos = np.arange(d * d * len(vuniq))
+        vp = np.repeat(np.arange(n_vertices), d * d * deg)
+        local = pos - d * d * vptr[vp]
+        rest = local % (d * deg[vp])
+        rows = d * vp + local // (d * deg[vp])
+        cols = d * vcol[vptr[vp] + rest // d] + rest % d
+        # keep the free rows and columns, renumbered
+        keep = free[rows] & free[cols]
+        renumber = np.where(keep, np.cumsum(keep) - 1, -1)
+        self._rows = index[rows[keep]]
+        self.indices = index[cols[keep]].astype(np.int32)
+        self.indptr = np.searchsorted(self._rows, np.arange(self.n + 1)).astype(np.int32)
+        self.nnz = int(keep.sum())
+        self.diagonal_slots = np.flatnonzero(self._rows == self.indices)
+        # per term, the slot of every block entry (e, a, i, b, j); -1 on a fixed dof
         self._slots = []
         start = 0
-        for keep in keeps:
-            full = -np.ones(keep.size, dtype=np.int64)
-            count = int(keep.sum())
-            full[keep] = slot[start:start + count]
-            start += count
-            self._slots.append(full)
-        self._rows = uniq // self.n
-        self.indices = (uniq % self.n).astype(np.int32)
-        self.indptr = np.searchsorted(self._rows, np.arange(self.n + 1)).astype(np.int32)
-        self.nnz = len(uniq)
-        diag = self._rows == self.indices
-        self.diagonal_slots = np.flatnonzero(diag)
+        ar = np.arange(d)
+        for c in conns:
+            nb, nt = c.shape
+            vs = vslot[start:start + nb * nt * nt].reshape(nb, nt, nt)
+            start += nb * nt * nt
+            full = (row_start[c][:, :, :, None, None]
+                    + (d * (vs - vptr[c][:, :, None]))[:, :, None, :, None]
+                    + ar)
+            self._slots.append(renumber[full.reshape(-1)])
 
     def assemble(self, blocks: Sequence[np.ndarray]) -> sp.csr_matrix:
         """Sum the blocks (same order as the connectivity) into a CSR matrix."""

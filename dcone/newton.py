@@ -80,8 +80,8 @@ def newton_minimize(
         After each Newton step, up to this many chord steps that reuse the
         factorisation, each backtracked (step 1, 1/2, 1/4) to the Armijo
         condition; the first that cannot descend ends them (0 disables them).
-        A chord step costs one solve and one to three gradients (~0.05 s on the
-        paper lattice against ~0.4 s for a Newton step), and in the slow tail
+        A chord step costs one solve and one to three gradients (~0.02 s on the
+        paper lattice against ~0.2 s for a Newton step), and in the slow tail
         along the d-cone's soft, anharmonic modes a stale Hessian's direction
         descends about as well as a fresh one.
     callback : callable, optional
