@@ -9,7 +9,7 @@ import scipy.sparse as sp
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _scatter_add(data, slot, values):  # pragma: no cover - compiled
     """``data[slot[e]] += values[e]`` for every ``e`` with ``slot[e] >= 0``."""
     for e in range(slot.shape[0]):

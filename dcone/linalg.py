@@ -96,15 +96,16 @@ def _pardiso_solver():
     if _MKL_RT:
         os.environ.setdefault("PYPARDISO_MKL_RT", _MKL_RT)
     solver = PyPardisoSolver(mtype=-2)
-    # PARDISO's defaults (iparm(1) = 0) except iparm(8) = 0: no iterative
-    # refinement, which the defaults apply to every solve here (2 steps: 0.055
-    # instead of 0.022 s on the paper Hessian) and which neither Newton (self-
-    # correcting) nor shift-invert Lanczos needs from a stable LDL^T
+    # PARDISO's defaults set explicitly, except iparm(8) = 0: iterative refinement
+    # only when pivots were perturbed. The defaults (iparm(1) = 0) refined every
+    # solve here twice (0.055 instead of 0.022 s on the paper Hessian), which
+    # neither Newton (self-correcting) nor shift-invert Lanczos needs from a
+    # stable factorisation
     iparm = solver.iparm
     iparm[:] = 0
     iparm[0] = 1  # iparm(1): these values, not the defaults
     iparm[1] = 2  # iparm(2): nested dissection (METIS)
-    iparm[7] = 0  # iparm(8): no iterative refinement
+    iparm[7] = 0  # iparm(8): refine only after perturbed pivots
     iparm[9] = 8  # iparm(10): pivot perturbation 1e-8
     iparm[20] = 1  # iparm(21): Bunch-Kaufman pivoting
     return solver

@@ -493,8 +493,9 @@ def solve_dcone(
         if calibrate and abs(contact["min_distance"] - rim_distance) > distance_tol * rim_distance:
             cp *= (rim_distance / contact["min_distance"]) ** 9
             done = settled = False
-        near = settled and (epsilon is None or abs(eps_meas - epsilon) <= NEAR * eps_tol * epsilon)
-        if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * epsilon:
+        near = settled and (epsilon is None
+                            or abs(eps_meas - epsilon) <= NEAR * eps_tol * abs(epsilon))
+        if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * abs(epsilon):
             # secant on the centre height: the contact height follows it partly
             z1 = x[lattice.centre, 2]
             if prev is not None and abs(z1 - prev[0]) > 1e-12 and eps_meas != prev[1]:

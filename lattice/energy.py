@@ -36,7 +36,7 @@ class Term:
     vertices: np.ndarray | None = None
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stretching_kernel(x, edges, k, a, want_blocks):  # pragma: no cover - compiled
     """Energy, gradient (N, 3) and (E, 6, 6) blocks of (k/2) sum (|r_i - r_j| - a)^2."""
     ne = edges.shape[0]
@@ -104,7 +104,7 @@ def stretching_energy(
 _C = np.array([[-1, 1, 0, 0], [-1, 0, 1, 0], [1, -1, 0, 0], [0, -1, 0, 1]], dtype=np.float64)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _bending_kernel(x, hinges, J, want_blocks, C):  # pragma: no cover - compiled
     """Energy, gradient (N, 3) and (H, 12, 12) blocks of J sum (1 - n1.n2); one pass."""
     nh = hinges.shape[0]
