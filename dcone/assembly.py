@@ -74,11 +74,9 @@ class BlockAssembler:
         # keep the free rows and columns, renumbered
         keep = free[rows] & free[cols]
         renumber = np.where(keep, np.cumsum(keep) - 1, -1)
-        self._rows = index[rows[keep]]
         self.indices = index[cols[keep]].astype(np.int32)
-        self.indptr = np.searchsorted(self._rows, np.arange(self.n + 1)).astype(np.int32)
+        self.indptr = np.searchsorted(index[rows[keep]], np.arange(self.n + 1)).astype(np.int32)
         self.nnz = int(keep.sum())
-        self.diagonal_slots = np.flatnonzero(self._rows == self.indices)
         # per term, the slot of every block entry (e, a, i, b, j); -1 on a fixed dof
         self._slots = []
         start = 0

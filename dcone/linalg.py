@@ -244,7 +244,7 @@ def factorize(A: sp.spmatrix, backend: str = "auto", require_pd: bool = False) -
 
 def lowest_eigenvalues(
     A: sp.spmatrix, k: int = 4, shift: float = 1e-8, backend: str = "auto", tol: float = 1e-8,
-    max_shift: float = 1e12,
+    max_shift: float = 1e12, solver: SymmetricSolver | None = None,
 ):
     """The ``k`` lowest eigenvalues of a sparse symmetric matrix.
 
@@ -272,6 +272,10 @@ def lowest_eigenvalues(
         Relative accuracy of the eigenvalues (``eigsh``).
     max_shift : float
         Give up (``SingularFactorization``) when ``s`` would exceed this.
+    solver : SymmetricSolver, optional
+        A workspace to factorise in (the Newton minimiser's: its symbolic
+        analysis of the pattern is reused); it replaces that workspace's
+        earlier factorisations. Default: a new one for ``backend``.
 
     Returns
     -------
@@ -280,7 +284,7 @@ def lowest_eigenvalues(
     """
     n = A.shape[0]
     k = min(k, n - 1)
-    solver = SymmetricSolver(backend)
+    solver = SymmetricSolver(backend) if solver is None else solver
     eye = sp.eye(n, format="csr")
     s = shift
     while True:

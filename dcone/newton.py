@@ -128,7 +128,7 @@ def newton_minimize(
                 status = 0
                 break
             try:
-                eigvals, eigvecs = lowest_eigenvalues(H, n_eig, backend=backend)
+                eigvals, eigvecs = lowest_eigenvalues(H, n_eig, solver=solver)
             except (SingularFactorization, np.linalg.LinAlgError, RuntimeError) as exc:
                 status, detail = 4, f" in the eigenvalue check: {exc}"
                 break

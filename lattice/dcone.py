@@ -82,7 +82,8 @@ class DconeEnergy:
         Position of the centre vertex in deflection mode.
     assembler : BlockAssembler, optional
         The Hessian's sparsity pattern from an earlier energy on the same
-        lattice and mode (building it is ~1 s at R_p = 60).
+        lattice (building it is ~0.4 s at R_p = 60); rebuilt if it was made for
+        the other push mode (another set of free dofs).
     """
 
     lattice: Lattice
@@ -105,9 +106,7 @@ class DconeEnergy:
         conn = [self.lattice.edges, self.lattice.hinges, np.arange(n)[:, None]]
         if self.force is not None:
             conn.append(np.array([[self.lattice.centre]]))
-        reuse = self.assembler
-        if reuse is None or reuse.n != int(self.free.sum()) or \
-                not np.array_equal(reuse.free, self.free) or len(reuse._slots) != len(conn):
+        if self.assembler is None or not np.array_equal(self.assembler.free, self.free):
             self.assembler = BlockAssembler(conn, n, 3, self.free)
 
     def positions(self, u: np.ndarray, base: np.ndarray) -> np.ndarray:

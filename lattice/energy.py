@@ -100,12 +100,13 @@ def stretching_energy(
 
 
 # The hinge's edge vectors y = (a1, b1, a2, b2) = (xj - xi, xk - xi, xi - xj, xl - xj)
-# are y_p = sum_v C[p, v] x_v over its vertices v = (i, j, k, l).
-_C = np.array([[-1, 1, 0, 0], [-1, 0, 1, 0], [1, -1, 0, 0], [0, -1, 0, 1]], dtype=np.float64)
+# are y_p = sum_v C[p, v] x_v over its vertices v = (i, j, k, l), with
+# C = [[-1, 1, 0, 0], [-1, 0, 1, 0], [1, -1, 0, 0], [0, -1, 0, 1]]; the kernel
+# applies C (gradient) and C^T . C (blocks) with its columns written out.
 
 
 @njit(cache=True, error_model="numpy")
-def _bending_kernel(x, hinges, J, want_blocks, C):  # pragma: no cover - compiled
+def _bending_kernel(x, hinges, J, want_blocks):  # pragma: no cover - compiled
     """Energy, gradient (N, 3) and (H, 12, 12) blocks of J sum (1 - n1.n2); one pass."""
     nh = hinges.shape[0]
     grad = np.zeros((x.shape[0], 3))
@@ -154,13 +155,13 @@ def _bending_kernel(x, hinges, J, want_blocks, C):  # pragma: no cover - compile
             fy[b, 0] = g1 * y[a, 2] - g2 * y[a, 1]
             fy[b, 1] = g2 * y[a, 0] - g0 * y[a, 2]
             fy[b, 2] = g0 * y[a, 1] - g1 * y[a, 0]
-        verts = (vi, vj, vk, vl)
-        for v in range(4):
-            for c in range(3):
-                acc = 0.0
-                for p in range(4):
-                    acc += C[p, v] * fy[p, c]
-                grad[verts[v], c] -= J * acc
+        # C's columns written out: x_i enters y as (-a1, -b1, +a2), x_j as
+        # (+a1, -a2, -b2), x_k as b1, x_l as b2 (the blocks below use the same)
+        for c in range(3):
+            grad[vi, c] -= J * (-fy[0, c] - fy[1, c] + fy[2, c])
+            grad[vj, c] -= J * (fy[0, c] - fy[2, c] - fy[3, c])
+            grad[vk, c] -= J * fy[1, c]
+            grad[vl, c] -= J * fy[3, c]
         if not want_blocks:
             continue
         # Hessian of f in (m1, m2)
@@ -213,8 +214,7 @@ def _bending_kernel(x, hinges, J, want_blocks, C):  # pragma: no cover - compile
             for r in range(3):
                 for c in range(3):
                     hy[b, a, r, c] = hy[a, b, c, r]
-        # blocks = -J C^T hy C over the vertex blocks, C's columns written out:
-        # x_i enters y as (-a1, -b1, +a2), x_j as (+a1, -a2, -b2), x_k as b1, x_l as b2
+        # blocks = -J C^T hy C over the vertex blocks, C's columns written out
         for p in range(4):
             for r in range(3):
                 for c in range(3):
@@ -262,7 +262,7 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
     """
     energy, grad, blocks = _bending_kernel(np.ascontiguousarray(x, dtype=np.float64),
                                            np.ascontiguousarray(hinges, dtype=np.int64),
-                                           float(J), bool(hessian), _C)
+                                           float(J), bool(hessian))
     if not hessian:
         return Term(float(energy), grad)
     return Term(float(energy), grad, blocks, hinges)
