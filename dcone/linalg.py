@@ -108,7 +108,37 @@ def _pardiso_solver():
     iparm[7] = 0  # iparm(8): refine only after perturbed pivots
     iparm[9] = 8  # iparm(10): pivot perturbation 1e-8
     iparm[20] = 1  # iparm(21): Bunch-Kaufman pivoting
+    iparm[34] = 1  # iparm(35): zero-based indices, as scipy's (see _pardiso_call)
     return solver
+
+
+def _pardiso_call(solver, phase: int, A: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
+    """One PARDISO phase on the upper-triangle CSR ``A`` (int32, zero-based).
+
+    Calls MKL through pypardiso's loaded library directly: its own wrapper
+    copies both index arrays to one-based int32 on every call (~1 ms of a 12 ms
+    solve at paper size).
+    """
+    import ctypes
+
+    from pypardiso.pardiso_wrapper import PyPardisoError
+
+    i32 = ctypes.POINTER(ctypes.c_int32)
+    f64 = ctypes.POINTER(ctypes.c_double)
+    x = np.zeros_like(b)
+    err = ctypes.c_int32(0)
+    solver._mkl_pardiso(
+        solver.pt.ctypes.data_as(ctypes.POINTER(solver._pt_type[0])),
+        ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(1)),
+        ctypes.byref(ctypes.c_int32(solver.mtype)), ctypes.byref(ctypes.c_int32(phase)),
+        ctypes.byref(ctypes.c_int32(A.shape[0])), A.data.ctypes.data_as(f64),
+        A.indptr.ctypes.data_as(i32), A.indices.ctypes.data_as(i32),
+        solver.perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(b.shape[1])),
+        solver.iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(solver.msglvl)),
+        b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(err))
+    if err.value != 0:
+        raise PyPardisoError(err.value)
+    return x
 
 
 class SymmetricSolver:
@@ -129,11 +159,13 @@ class SymmetricSolver:
             raise ValueError(f"unknown factorisation backend {backend!r}")
         self._solvers = {}  # PARDISO workspace per matrix type
         self._patterns = {}
+        self._upper_map = None
         self.n_analyses = 0
         self.n_factorizations = 0
 
-    def factorize(self, A: sp.spmatrix, require_pd: bool = False) -> Factorization:
-        """Factorise ``A`` (symmetric, both triangles stored).
+    def factorize(self, A: sp.spmatrix, require_pd: bool = False,
+                  shift: float = 0.0) -> Factorization:
+        """Factorise ``A + shift I`` (A symmetric, both triangles stored).
 
         Raises
         ------
@@ -146,7 +178,9 @@ class SymmetricSolver:
         n = A.shape[0]
         self.n_factorizations += 1
         if self.backend == "pardiso":
-            return self._factorize_pardiso(A, n, require_pd)
+            return self._factorize_pardiso(self._upper(A, shift), n, require_pd)
+        if shift:
+            A = A + shift * sp.eye(n, format="csr")
         if self.backend == "cholmod":
             from cholespy import CholeskySolverD, MatrixType
 
@@ -176,20 +210,55 @@ class SymmetricSolver:
             raise SingularFactorization(f"SuperLU factorisation failed: {exc}") from exc
         return Factorization("splu", lu.solve)
 
-    def _factorize_pardiso(self, A, n, require_pd):
+    def _upper(self, A: sp.csr_matrix, shift: float) -> sp.csr_matrix:
+        """The upper triangle of ``A + shift I`` (sorted CSR), as PARDISO takes it.
+
+        A Newton solve factorises many matrices on one pattern: the selection
+        of the upper entries and the diagonal's slots are kept for the last
+        pattern seen (~15 ms saved per factorisation at R_p = 60).
+        """
+        c = self._upper_map
+        if not (c is not None and len(c[1]) == len(A.indices)
+                and np.array_equal(c[0], A.indptr) and np.array_equal(c[1], A.indices)):
+            if not A.has_sorted_indices:
+                A = A.sorted_indices()
+            rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+            keep = A.indices >= rows
+            indptr = np.concatenate(([0], np.cumsum(np.bincount(rows[keep],
+                                                                minlength=A.shape[0]))))
+            indptr = indptr.astype(np.int32)
+            indices = A.indices[keep].astype(np.int32)
+            diag = indptr[:-1]  # sorted: each upper row starts at its diagonal
+            has_diag = bool(np.all(np.diff(indptr) > 0)
+                            and np.array_equal(indices[diag], np.arange(A.shape[0])))
+            c = self._upper_map = (A.indptr.copy(), A.indices.copy(), keep, indptr,
+                                   indices, diag if has_diag else None)
+        _, _, keep, indptr, indices, diag = c
+        if diag is None:  # a structurally missing diagonal entry: the slow way
+            upper = sp.triu(A + shift * sp.eye(A.shape[0], format="csr"), format="csr")
+            upper.sort_indices()
+            return upper
+        data = A.data[keep].astype(float)
+        if shift:
+            data[diag] += shift
+        return sp.csr_matrix((data, indices, indptr), shape=A.shape)
+
+    def _factorize_pardiso(self, upper, n, require_pd):
         from pypardiso.pardiso_wrapper import PyPardisoError
 
         # a definiteness test by Cholesky (mtype 2; fails with error -4 on an
         # indefinite matrix, ~1/3 cheaper than the LDL^T), else the symmetric-
         # indefinite LDL^T with its inertia (mtype -2); one workspace each
         mtype = 2 if require_pd else -2
-        upper = sp.triu(A, format="csr")
-        upper.sort_indices()
         solver = self._solvers.get(mtype)
         if solver is None:
             solver = self._solvers[mtype] = _pardiso_solver()
             solver.set_matrix_type(mtype)
-        solver._check_A(upper)
+        if not (upper.indptr.dtype == upper.indices.dtype == np.int32):
+            upper = sp.csr_matrix((upper.data, upper.indices.astype(np.int32),
+                                   upper.indptr.astype(np.int32)), shape=upper.shape)
+        if not np.all(np.diff(upper.indptr)):
+            raise SingularFactorization("the matrix has an empty row")
         old = self._patterns.get(mtype)
         same = (
             old is not None
@@ -200,12 +269,10 @@ class SymmetricSolver:
         rhs = np.zeros((n, 1))
         try:
             if not same:
-                solver.set_phase(11)
-                solver._call_pardiso(upper, rhs)
+                _pardiso_call(solver, 11, upper, rhs)
                 self._patterns[mtype] = (upper.indptr.copy(), upper.indices.copy())
                 self.n_analyses += 1
-            solver.set_phase(22)
-            solver._call_pardiso(upper, rhs)
+            _pardiso_call(solver, 22, upper, rhs)
         except PyPardisoError as exc:
             if mtype == 2 and exc.value == -4:
                 raise NotPositiveDefinite("Cholesky factorisation met a non-positive pivot") \
@@ -221,8 +288,8 @@ class SymmetricSolver:
         def solve(b, solver=solver, upper=upper, token=token):
             if token != self.n_factorizations:
                 raise RuntimeError("this factorisation was replaced by a later one")
-            solver.set_phase(33)
-            return solver._call_pardiso(upper, np.asfortranarray(b.reshape(n, -1))).reshape(b.shape)
+            rhs = np.asfortranarray(b.reshape(n, -1), dtype=float)
+            return _pardiso_call(solver, 33, upper, rhs).reshape(b.shape)
 
         return Factorization("pardiso", solve, n_pos, n_neg)
 
@@ -285,11 +352,10 @@ def lowest_eigenvalues(
     n = A.shape[0]
     k = min(k, n - 1)
     solver = SymmetricSolver(backend) if solver is None else solver
-    eye = sp.eye(n, format="csr")
     s = shift
     while True:
         try:
-            fac = solver.factorize(A + s * eye, require_pd=True)
+            fac = solver.factorize(A, require_pd=True, shift=s)
             break
         except NotPositiveDefinite:
             s *= 4.0

@@ -16,7 +16,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.optimize import OptimizeResult
 
 from dcone.linalg import (
@@ -49,7 +48,9 @@ def newton_minimize(
     n_eig: int = 4,
     eig_tol: float = 1e-10,
     max_escapes: int = 5,
-    max_chord: int = 8,
+    max_chord: int = 50,
+    chord_memory: int = 20,
+    solver: SymmetricSolver | None = None,
     callback: Callable | None = None,
 ) -> OptimizeResult:
     """Minimise ``fun`` by a shifted Newton method.
@@ -77,13 +78,22 @@ def newton_minimize(
     max_escapes : int
         Saddle escapes tried before giving up (status 6).
     max_chord : int
-        After each Newton step, up to this many chord steps that reuse the
+        After each Newton step, up to this many chord steps that reuse its
         factorisation, each backtracked (step 1, 1/2, 1/4) to the Armijo
         condition; the first that cannot descend ends them (0 disables them).
         A chord step costs one solve and one to three gradients (~0.02 s on the
-        paper lattice against ~0.2 s for a Newton step), and in the slow tail
-        along the d-cone's soft, anharmonic modes a stale Hessian's direction
-        descends about as well as a fresh one.
+        paper lattice against ~0.2 s for a Newton step).
+    chord_memory : int
+        Secant pairs (s, y) of the Newton step and the chord steps after it
+        kept to correct the factorised Hessian (L-BFGS two-loop recursion with
+        the factorisation as the initial inverse; 0: plain chord steps). In the
+        slow tail along the d-cone's soft, anharmonic modes the Hessian at the
+        last Newton point is wrong exactly along the directions just travelled,
+        which is what the pairs measure.
+    solver : SymmetricSolver, optional
+        Factorisation workspace to use (and keep): a caller minimising a
+        sequence of problems on one sparsity pattern passes the same one, so
+        the symbolic analysis is done once (``backend`` is then ignored).
     callback : callable, optional
         ``callback(info)`` after each iteration with a dict (``iteration``,
         ``energy``, ``gradient_norm``, ``shift``, ``step``); returning True stops.
@@ -108,8 +118,8 @@ def newton_minimize(
     it = 0
     f = np.nan
     g = np.full(n, np.nan)
-    eye = sp.eye(n, format="csr")
-    solver = SymmetricSolver(backend)
+    if solver is None:
+        solver = SymmetricSolver(backend)
 
     def finite(val, grad):
         return np.isfinite(val) and np.all(np.isfinite(grad))
@@ -170,7 +180,7 @@ def newton_minimize(
         fac = None
         while mu < 1e12 * diag_scale:
             try:
-                fac = solver.factorize(H + mu * eye, require_pd=True)
+                fac = solver.factorize(H, require_pd=True, shift=mu)
                 nfact += 1
                 break
             except NotPositiveDefinite:
@@ -219,7 +229,7 @@ def newton_minimize(
             if mu >= 1e12 * diag_scale:
                 break
             try:
-                fac = solver.factorize(H + mu * eye, require_pd=False)
+                fac = solver.factorize(H, require_pd=False, shift=mu)
                 nfact += 1
                 p = -fac.solve(g)
             except SingularFactorization as exc:
@@ -241,12 +251,15 @@ def newton_minimize(
                 break
         # chord steps: reuse the factorisation while a backtracked step descends
         chord_f, chord_g = ft, gt
+        pairs = [] if chord_memory else None
+        if pairs is not None:
+            _push_pair(pairs, alpha * p, gt - g, chord_memory)
         for _ in range(max_chord):
             gn_c = float(np.max(np.abs(chord_g)))
             if gn_c <= gtol:
                 break
             try:
-                pc = -fac.solve(chord_g)
+                pc = -_quasi_newton_solve(fac, chord_g, pairs)
             except (SingularFactorization, RuntimeError):
                 break
             big = np.max(np.abs(pc))
@@ -267,6 +280,8 @@ def newton_minimize(
             if step is None:
                 break
             x = x + step
+            if pairs is not None:
+                _push_pair(pairs, step, gc - chord_g, chord_memory)
             chord_f, chord_g = fc, gc
             nchord += 1
     else:
@@ -295,3 +310,34 @@ def newton_minimize(
         escapes=escapes,
         backend=fac_backend,
     )
+
+
+def _push_pair(pairs: list, s: np.ndarray, y: np.ndarray, memory: int) -> None:
+    """Keep the secant pair (s, y) if its curvature s.y is positive."""
+    sy = float(s @ y)
+    if sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
+        pairs.append((s, y, 1.0 / sy))
+        if len(pairs) > memory:
+            pairs.pop(0)
+
+
+def _quasi_newton_solve(fac, g: np.ndarray, pairs: list | None) -> np.ndarray:
+    """Apply the L-BFGS inverse built on ``fac`` (the factorised Hessian) to g.
+
+    The two-loop recursion with H0^-1 = fac.solve: the secant pairs correct
+    the stale Hessian along the directions just travelled, which is where the
+    d-cone's anharmonic soft modes make it wrong.
+    """
+    if not pairs:
+        return fac.solve(g)
+    q = g.copy()
+    alphas = []
+    for s, y, rho in reversed(pairs):
+        a_i = rho * float(s @ q)
+        q -= a_i * y
+        alphas.append(a_i)
+    r = fac.solve(q)
+    for (s, y, rho), a_i in zip(pairs, reversed(alphas), strict=True):
+        b = rho * float(y @ r)
+        r += (a_i - b) * s
+    return r

@@ -24,6 +24,7 @@ from scipy.optimize import OptimizeResult, minimize
 
 from dcone.assembly import BlockAssembler
 from dcone.geometry import developable_cone
+from dcone.linalg import SymmetricSolver
 from dcone.newton import newton_minimize
 from lattice.energy import bending_energy, push_potential, rim_potential, stretching_energy
 from lattice.mesh import Lattice
@@ -287,12 +288,12 @@ def _estimate_C_p(J: float, epsilon: float, R: float, a: float, target: float) -
 
 
 def _run_method(energy: DconeEnergy, base, u0, method, gtol, maxiter, max_step, callback, backend,
-                eig_check=True):
+                eig_check=True, solver=None):
     fun = energy.objective(base)
     if method == "newton":
         return newton_minimize(
             fun, u0, gtol=gtol, maxiter=maxiter, max_step=max_step, callback=callback,
-            backend=backend, eig_check=eig_check,
+            backend=backend, eig_check=eig_check, solver=solver,
         )
     it = [0]
 
@@ -354,6 +355,7 @@ def solve_dcone(
     x0: np.ndarray | None = None,
     max_outer: int = 20,
     pass_gtol: float = 1e-6,
+    first_pass_gtol: float = 1e-4,
     eps_tol: float = 1e-4,
     distance_tol: float = 0.05,
     backend: str = "auto",
@@ -405,6 +407,11 @@ def solve_dcone(
     pass_gtol : float
         Force tolerance of the passes before C_p and the centre height settle
         (they skip the eigenvalue check); the final pass uses ``gtol``.
+    first_pass_gtol : float
+        Force tolerance of the first pass when C_p or the centre height are
+        still to be found: that pass only measures how far the estimates are off
+        (C_p by ~2x, epsilon by ~5 % on the scenes tried), and relaxing it
+        further is work the next pass undoes.
     callback : callable, optional
         Progress ``callback(info)``; ``info`` also has ``outer``.
 
@@ -440,11 +447,15 @@ def solve_dcone(
     history = []
     through = [None]  # force mode: the deflection at which the sheet ran through the rim
     prev = None  # (centre height, measured epsilon) of the previous pass
-    settled = False
+    gain = 1.0  # d(epsilon R) / d(centre height), from the secant
+    settled = not calibrate and epsilon is None  # nothing to find: one exact pass
     near = False  # C_p settled and epsilon within NEAR x eps_tol: passes go to gtol
     total = dict(nit=0, nfev=0, nhev=0)
     res = None
     pattern = None  # the Hessian's sparsity pattern, shared by every pass
+    # one factorisation workspace too: its symbolic analysis of the pattern is
+    # done once per solve instead of once per pass
+    solver = SymmetricSolver(backend) if method == "newton" else None
     for outer in range(max_outer):
         if epsilon is not None:
             centre = np.array([0.0, 0.0, z_contact + epsilon * R])
@@ -473,8 +484,12 @@ def solve_dcone(
         # by ~1e-4 from pass to pass -- as much as eps_tol -- and the secant on
         # the centre height would chase that noise
         final = settled or outer == max_outer - 1
-        tol = gtol if final or near else max(gtol, pass_gtol)
-        res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, final)
+        exact = final or near  # to gtol, with the minimum check
+        tol = gtol if exact else max(gtol, pass_gtol)
+        if outer == 0 and not exact:
+            tol = max(tol, first_pass_gtol)
+        res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, exact,
+                          solver)
         x = energy.positions(res.x, x)
         for key in total:
             total[key] += int(getattr(res, key, 0) or 0)
@@ -495,17 +510,20 @@ def solve_dcone(
         near = settled and (epsilon is None
                             or abs(eps_meas - epsilon) <= NEAR * eps_tol * abs(epsilon))
         if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * abs(epsilon):
-            # secant on the centre height: the contact height follows it partly
+            # secant on the centre height: the contact height follows it partly.
+            # The gain is re-measured only from a response well above the
+            # pass-to-pass noise of the measured epsilon (~eps_tol, from the
+            # soft modes); a tiny correction's response is mostly that noise
+            # and gave gains far off (0.2 for a true ~1.2: a 6x overshoot)
             z1 = x[lattice.centre, 2]
-            if prev is not None and abs(z1 - prev[0]) > 1e-12 and eps_meas != prev[1]:
+            if (prev is not None and abs(z1 - prev[0]) > 1e-12
+                    and abs(eps_meas - prev[1]) > NEAR * eps_tol * abs(epsilon)):
                 gain = (eps_meas - prev[1]) * R / (z1 - prev[0])
                 gain = min(max(gain, 0.2), 1.5)
-            else:
-                gain = 1.0
             prev = (z1, eps_meas)
             z_contact = z1 + (epsilon - eps_meas) * R / gain - epsilon * R
             done = settled = False
-        if done and final:
+        if done and exact:
             break
     else:
         if res.success:

@@ -120,7 +120,9 @@ def test_non_finite_energy_is_reported_with_its_iteration():
         return (f, g) if order < 2 else (f, g, sp.identity(2, format="csr") * 2.0 + sp.csr_matrix(
             np.outer(v, v)))
 
-    res = newton_minimize(fun, np.array([1.0, 1.0]), backend="splu", eig_check=False)
+    # no chord steps: with them the minimum is reached before the third Hessian
+    res = newton_minimize(fun, np.array([1.0, 1.0]), backend="splu", eig_check=False,
+                          max_chord=0)
     assert not res.success
     assert res.status == 2
     assert res.message == "non-finite energy or gradient at iteration 2"

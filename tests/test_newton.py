@@ -26,7 +26,9 @@ def test_converges_to_the_minimum():
 
 
 def test_iteration_limit():
-    res = newton_minimize(quartic, np.full(5, 40.0), gtol=1e-14, maxiter=2, max_step=1.0)
+    # no chord steps: with them two Newton steps already reach the minimum
+    res = newton_minimize(quartic, np.full(5, 40.0), gtol=1e-14, maxiter=2, max_step=1.0,
+                          max_chord=0)
     assert not res.success and res.status == 1
     assert res.message == "iteration limit reached (2 iterations)"
 
@@ -43,7 +45,7 @@ def test_non_finite_energy_names_the_iteration():
                 out[1] = np.full_like(out[1], np.nan)
         return tuple(out)
 
-    res = newton_minimize(fun, np.full(3, 4.0), gtol=1e-12, max_step=0.3)
+    res = newton_minimize(fun, np.full(3, 4.0), gtol=1e-12, max_step=0.3, max_chord=0)
     assert not res.success and res.status == 2
     assert res.message == "non-finite energy or gradient at iteration 2"
 
@@ -109,3 +111,31 @@ def test_lowest_eigenvalues_find_a_deep_negative_one_beside_soft_modes(backend):
     vals, vecs = lowest_eigenvalues(A, 4, backend=backend)
     np.testing.assert_allclose(vals, np.sort(exact)[:4], rtol=1e-6, atol=1e-13)
     np.testing.assert_allclose(np.linalg.norm(A @ vecs - vecs * vals, axis=0), 0, atol=1e-10)
+
+
+def test_chord_secant_pairs_satisfy_the_secant_equation():
+    # the L-BFGS inverse built on a stale factorisation maps the newest y to
+    # its s exactly (the BFGS secant condition) and stays symmetric positive
+    # definite on the stored pairs
+    from dcone.linalg import SymmetricSolver
+    from dcone.newton import _push_pair, _quasi_newton_solve
+
+    rng = np.random.default_rng(3)
+    n = 12
+    M = rng.standard_normal((n, n))
+    A = M @ M.T + n * np.eye(n)  # the true Hessian
+    B = sp.csr_matrix(np.diag(np.diag(A)))  # the stale, factorised one
+    fac = SymmetricSolver("splu").factorize(B)
+    pairs = []
+    for _ in range(4):
+        s_ = rng.standard_normal(n)
+        _push_pair(pairs, s_, A @ s_, memory=3)
+    assert len(pairs) == 3
+    s_last, y_last, _ = pairs[-1]
+    assert np.allclose(_quasi_newton_solve(fac, y_last, pairs), s_last, rtol=1e-12, atol=1e-12)
+    u, v = rng.standard_normal(n), rng.standard_normal(n)
+    Hu, Hv = _quasi_newton_solve(fac, u, pairs), _quasi_newton_solve(fac, v, pairs)
+    assert v @ Hu == pytest.approx(u @ Hv, rel=1e-10) and u @ Hu > 0
+    # a pair of non-positive curvature is not kept
+    _push_pair(pairs, s_last, -y_last, memory=3)
+    assert pairs[-1][0] is s_last and len(pairs) == 3
