@@ -2,9 +2,12 @@
 against the paper's CG on a smaller scene to the same max-norm force.
 
 Writes ``OUT/lattice.json``. Run with single-threaded BLAS/MKL (the Makefile's
-``make bench`` sets OPENBLAS_NUM_THREADS=1; MKL_NUM_THREADS=1 is set here).
+``make bench`` sets OPENBLAS_NUM_THREADS=1; MKL_NUM_THREADS=1 is set here
+unless the environment sets it: ``MKL_NUM_THREADS=2`` times PARDISO on both
+cores of the 2-core machine; the thread count is recorded).
 
     python benchmarks/bench_lattice.py --out benchmarks/results [--quick]
+        [--seeds 0 1 2] [--no-cg]
 """
 
 from __future__ import annotations
@@ -19,18 +22,19 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
-def _solve(side, R, h, eps, method, gtol, maxiter):
+def _solve(side, R, h, eps, method, gtol, maxiter, seed=0):
     import lattice
     from compare.shape import lifted_regions
     from lattice.dcone import solve_dcone
 
     lat = lattice.hexagon(side)
     t0 = time.perf_counter()
-    res = solve_dcone(lat, R=R, h=h, epsilon=eps, method=method, gtol=gtol, maxiter=maxiter)
+    res = solve_dcone(lat, R=R, h=h, epsilon=eps, method=method, gtol=gtol, maxiter=maxiter,
+                      seed=seed)
     wall = time.perf_counter() - t0
     lr = lifted_regions(lat.points, res.positions, R)
     return dict(
-        side=side, R=R, h=h, epsilon=eps, method=method, gtol=gtol,
+        side=side, R=R, h=h, epsilon=eps, method=method, gtol=gtol, seed=seed,
         wall_seconds=wall, iterations=int(res.iterations), nfev=int(res.nfev),
         nhev=int(res.nhev), outer_iterations=int(res.outer_iterations),
         force_norm_inf=float(res.force_norm_inf), converged=bool(res.success),
@@ -44,30 +48,32 @@ def main():
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
     ap.add_argument("--quick", action="store_true", help="small scenes only")
     ap.add_argument("--cg-maxiter", type=int, default=200000)
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0],
+                    help="seeds of the paper scene's start (one solve each)")
+    ap.add_argument("--no-cg", action="store_true", help="skip the Newton-vs-CG comparison")
     args = ap.parse_args()
     from compare.output import provenance
 
     runs = []
     if not args.quick:
-        runs.append(_solve(60, 38.0, 0.102, 0.095, "newton", 1e-8, 500))
+        runs += [_solve(60, 38.0, 0.102, 0.095, "newton", 1e-8, 500, seed) for seed in args.seeds]
+    out = dict(runs=runs, mkl_threads=os.environ["MKL_NUM_THREADS"])
     small = (10, 6.0, 0.1, 0.15) if args.quick else (20, 13.0, 0.1, 0.15)
-    newton = _solve(*small, "newton", 1e-8, 500)
-    runs.append(newton)
-    cg = _solve(*small, "cg", 1e-8, args.cg_maxiter)
-    runs.append(cg)
-    out = dict(
-        runs=runs,
-        speedup_newton_over_cg=cg["wall_seconds"] / newton["wall_seconds"],
-        cg_reached_gtol=cg["converged"],
-        provenance=provenance(),
-    )
+    if not args.no_cg:
+        newton = _solve(*small, "newton", 1e-8, 500)
+        cg = _solve(*small, "cg", 1e-8, args.cg_maxiter)
+        runs += [newton, cg]
+        out.update(speedup_newton_over_cg=cg["wall_seconds"] / newton["wall_seconds"],
+                   cg_reached_gtol=cg["converged"])
+    out["provenance"] = provenance()
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "lattice.json").write_text(json.dumps(out, indent=2) + "\n")
     for r in runs:
-        print(f"R_p={r['side']:3d} {r['method']:6s} {r['wall_seconds']:8.1f} s "
+        print(f"R_p={r['side']:3d} seed {r['seed']} {r['method']:6s} {r['wall_seconds']:8.1f} s "
               f"{r['iterations']:7d} it |F|={r['force_norm_inf']:.1e} "
               f"converged={r['converged']} folds={r['lifted_regions']}")
-    print(f"Newton / CG speed-up on R_p={small[0]}: {out['speedup_newton_over_cg']:.1f}x")
+    if not args.no_cg:
+        print(f"Newton / CG speed-up on R_p={small[0]}: {out['speedup_newton_over_cg']:.1f}x")
 
 
 if __name__ == "__main__":

@@ -81,6 +81,18 @@ class Fem(_Strict):
     symmetry: Literal["none", "mirror"] = "none"
     continuation: list[float] = Field(
         default_factory=list, description="coarser mesh sizes solved first, coarse to fine")
+    start_half_widths: list[float] = Field(
+        default_factory=list,
+        description="more d-cone starts on the first level (lifted-sector half-widths, rad); "
+                    "the lowest minimum is continued")
+
+    @field_validator("start_half_widths")
+    @classmethod
+    def _start_half_widths(cls, v):
+        for hw in v:
+            if not 0 < hw < math.pi:
+                raise ValueError(f"fem.start_half_widths: {hw!r} is not in (0, pi)")
+        return v
 
 
 class Rim(_Strict):

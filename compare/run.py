@@ -179,25 +179,42 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
             deflection=None if eps is None else (eps * R if R is not None else eps),
             rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
         new = FvKPlate(lmesh, model)
+        starts = []  # the first level's d-cone starts, when more than one
         if plate is not None:
-            x0 = transfer(plate, res.x, new)
+            x0s = [transfer(plate, res.x, new)]
         elif R is not None and eps is not None:
             # with the mirror the fold lies on the symmetry line y = 0
-            x0 = _fem_developable_start(new, scene, 0.0 if mirror else None)
+            widths = [scene.start_half_width(), *fs.start_half_widths]
+            x0s = [_fem_developable_start(new, scene, 0.0 if mirror else None, hw)
+                   for hw in widths]
         else:
-            x0 = None
-        if x0 is not None:
-            # a projected start carries membrane strain the in-plane field can
-            # shed at the cost of one linear solve (exact: quadratic in u)
-            x0 = new.relax_membrane(x0, backend=scene.solver.backend)
-        plate = new
-        res = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
-                          eig_check=R is not None, gtol=None, backend=scene.solver.backend,
-                          plate=plate)
+            x0s = [None]
+        best = None
+        for i, x0 in enumerate(x0s):
+            if x0 is not None:
+                # a projected start carries membrane strain the in-plane field can
+                # shed at the cost of one linear solve (exact: quadratic in u)
+                x0 = new.relax_membrane(x0, backend=scene.solver.backend)
+            trial = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
+                                eig_check=R is not None, gtol=None,
+                                backend=scene.solver.backend, plate=new)
+            if len(x0s) > 1:
+                starts.append(dict(half_width=widths[i], iterations=int(trial.nit),
+                                   converged=bool(trial.success),
+                                   energy=float(trial.energy["total"]) * full))
+            # the lowest minimum; a failed start only when none converges
+            if best is None or (trial.success, -trial.energy["total"]) > (
+                    best.success, -best.energy["total"]):
+                best = trial
+        plate, res = new, best
         # the energy per level: its change is the coarse level's resolution error
-        history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=int(res.nit),
+        history.append(dict(mesh_size=level, dofs=int(plate.N),
+                            iterations=int(sum(s["iterations"] for s in starts) if starts
+                                           else res.nit),
                             seconds=time.perf_counter() - t0, converged=bool(res.success),
                             energy=float(res.energy["total"]) * full))
+        if starts:
+            history[-1]["starts"] = starts
         if not res.success:
             if level != fs.mesh_size:
                 res.message = f"{res.message} (continuation level fem.mesh_size = {level!r})"
@@ -301,7 +318,7 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     return result, surface
 
 
-def _fem_developable_start(plate, scene, fold_angle=None):
+def _fem_developable_start(plate, scene, fold_angle=None, half_width=None):
     """The lattice's developable start, projected onto the plate's spaces."""
     from dcone.geometry import developable_cone
 
@@ -309,7 +326,8 @@ def _fem_developable_start(plate, scene, fold_angle=None):
     R = model.rim_radius
     eps = scene.push.deflection
     angle = scene.start.fold_angle if fold_angle is None else fold_angle
-    args = (R, eps, 0.0, angle, scene.start_half_width())
+    hw = scene.start_half_width() if half_width is None else half_width
+    args = (R, eps, 0.0, angle, hw)
 
     def disp(p):
         x, y, _ = developable_cone(p[0], p[1], *args)

@@ -105,3 +105,17 @@ def test_relax_membrane_is_the_exact_in_plane_minimiser():
     e0, e1 = (sum(plate.energy_terms(x).values()) for x in (x0, x1))
     assert e1 < e0
 
+
+
+def test_multistart_continues_the_lowest_minimum():
+    # fem.start_half_widths: the first level is solved from each start and the
+    # lowest converged minimum is the answer (one level: the reported energy)
+    scene = load_scene(preset="small", model="fem", overrides=[
+        "fem.mesh_size=3.0", "fem.symmetry=mirror", "fem.start_half_widths=[0.4, 1.1]"])
+    result, _ = run_scene(scene)
+    assert result["converged"], result["message"]
+    starts = result["continuation"][0]["starts"]
+    assert [s["half_width"] for s in starts] == [0.7, 0.4, 1.1]
+    lowest = min(s["energy"] for s in starts if s["converged"])
+    assert result["energy"]["total"] == pytest.approx(lowest, rel=1e-12)
+    assert result["iterations"] == sum(s["iterations"] for s in starts)
