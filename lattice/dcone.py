@@ -446,7 +446,7 @@ def solve_dcone(
     cp = _estimate_C_p(J, eps_guess, R, a, rim_distance) if calibrate else float(C_p)
     history = []
     through = [None]  # force mode: the deflection at which the sheet ran through the rim
-    prev = None  # (centre height, measured epsilon) of the previous pass
+    prev = None  # (centre height, measured epsilon, tolerance) of the previous pass
     gain = 1.0  # d(epsilon R) / d(centre height), from the secant
     settled = not calibrate and epsilon is None  # nothing to find: one exact pass
     near = False  # C_p settled and epsilon within NEAR x eps_tol: passes go to gtol
@@ -511,16 +511,19 @@ def solve_dcone(
                             or abs(eps_meas - epsilon) <= NEAR * eps_tol * abs(epsilon))
         if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * abs(epsilon):
             # secant on the centre height: the contact height follows it partly.
-            # The gain is re-measured only from a response well above the
-            # pass-to-pass noise of the measured epsilon (~eps_tol, from the
-            # soft modes); a tiny correction's response is mostly that noise
-            # and gave gains far off (0.2 for a true ~1.2: a 6x overshoot)
+            # The gain is re-measured from two passes solved to the same
+            # tolerance, or from a response well above the noise of the
+            # measured epsilon: between a pass to pass_gtol and one to gtol the
+            # soft modes relax and move epsilon by ~eps_tol whatever the centre
+            # did, and a tiny correction's gain came out 0.2 for a true ~1.2
+            # (a 6x overshoot); between passes to gtol the noise is far smaller
             z1 = x[lattice.centre, 2]
-            if (prev is not None and abs(z1 - prev[0]) > 1e-12
-                    and abs(eps_meas - prev[1]) > NEAR * eps_tol * abs(epsilon)):
+            if (prev is not None and abs(z1 - prev[0]) > 1e-12 and eps_meas != prev[1]
+                    and (tol == prev[2]
+                         or abs(eps_meas - prev[1]) > NEAR * eps_tol * abs(epsilon))):
                 gain = (eps_meas - prev[1]) * R / (z1 - prev[0])
                 gain = min(max(gain, 0.2), 1.5)
-            prev = (z1, eps_meas)
+            prev = (z1, eps_meas, tol)
             z_contact = z1 + (epsilon - eps_meas) * R / gain - epsilon * R
             done = settled = False
         if done and exact:
