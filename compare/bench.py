@@ -46,8 +46,10 @@ from compare.run import json_ready, run_scene
 QUICK = dict(preset="small", overrides=["sheet.size=12", "rim.radius=8.0"],
              tolerances=[1e-3, 1e-5],
              maxiter={"newton": 500, "lbfgs": 2000, "cg": 2000, "lammps": 5000})
+# the caps of the documented paper-size run (docs/benchmarks.md): at 20,000
+# iterations per pass L-BFGS, CG and LAMMPS' cg are 2-8 min from 1e-8 already
 FULL = dict(preset="paper", overrides=[], tolerances=[1e-4, 1e-6, 1e-8],
-            maxiter={"newton": 500, "lbfgs": 50000, "cg": 50000, "lammps": 50000})
+            maxiter={"newton": 500, "lbfgs": 20000, "cg": 20000, "lammps": 20000})
 LAMMPS_STYLES = ("cg", "hftn", "fire")
 MIN_EIGENVALUE = -1e-8  # k: below this the configuration is a saddle
 

@@ -511,16 +511,14 @@ def solve_dcone(
                             or abs(eps_meas - epsilon) <= NEAR * eps_tol * abs(epsilon))
         if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * abs(epsilon):
             # secant on the centre height: the contact height follows it partly.
-            # The gain is re-measured from two passes solved to the same
-            # tolerance, or from a response well above the noise of the
-            # measured epsilon: between a pass to pass_gtol and one to gtol the
-            # soft modes relax and move epsilon by ~eps_tol whatever the centre
-            # did, and a tiny correction's gain came out 0.2 for a true ~1.2
-            # (a 6x overshoot); between passes to gtol the noise is far smaller
+            # The gain is re-measured only between two passes solved to the same
+            # tolerance: between a looser and a tighter pass the sheet relaxes
+            # and moves epsilon whatever the centre did (by ~1e-4 from 1e-6 to
+            # 1e-8 on the paper scene, by 3 % from 1e-4 to 1e-6 on a thin sheet),
+            # and such gains came out 0.2 or negative for a true ~1.2
             z1 = x[lattice.centre, 2]
-            if (prev is not None and abs(z1 - prev[0]) > 1e-12 and eps_meas != prev[1]
-                    and (tol == prev[2]
-                         or abs(eps_meas - prev[1]) > NEAR * eps_tol * abs(epsilon))):
+            if (prev is not None and tol == prev[2] and abs(z1 - prev[0]) > 1e-12
+                    and eps_meas != prev[1]):
                 gain = (eps_meas - prev[1]) * R / (z1 - prev[0])
                 gain = min(max(gain, 0.2), 1.5)
             prev = (z1, eps_meas, tol)
