@@ -251,15 +251,15 @@ def newton_minimize(
                 break
         # chord steps: reuse the factorisation while a backtracked step descends
         chord_f, chord_g = ft, gt
-        pairs = [] if chord_memory else None
+        pairs = SecantPairs(chord_memory) if chord_memory else None
         if pairs is not None:
-            _push_pair(pairs, alpha * p, gt - g, chord_memory)
+            pairs.push(alpha * p, gt - g)
         for _ in range(max_chord):
             gn_c = float(np.max(np.abs(chord_g)))
             if gn_c <= gtol:
                 break
             try:
-                pc = -_quasi_newton_solve(fac, chord_g, pairs)
+                pc = -(pairs.apply(fac, chord_g) if pairs is not None else fac.solve(chord_g))
             except (SingularFactorization, RuntimeError):
                 break
             big = np.max(np.abs(pc))
@@ -281,7 +281,7 @@ def newton_minimize(
                 break
             x = x + step
             if pairs is not None:
-                _push_pair(pairs, step, gc - chord_g, chord_memory)
+                pairs.push(step, gc - chord_g)
             chord_f, chord_g = fc, gc
             nchord += 1
     else:
@@ -312,32 +312,61 @@ def newton_minimize(
     )
 
 
-def _push_pair(pairs: list, s: np.ndarray, y: np.ndarray, memory: int) -> None:
-    """Keep the secant pair (s, y) if its curvature s.y is positive."""
-    sy = float(s @ y)
-    if sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
-        pairs.append((s, y, 1.0 / sy))
-        if len(pairs) > memory:
-            pairs.pop(0)
+class SecantPairs:
+    """The last ``memory`` secant pairs (s, y) with s.y > 0, as L-BFGS keeps them.
 
-
-def _quasi_newton_solve(fac, g: np.ndarray, pairs: list | None) -> np.ndarray:
-    """Apply the L-BFGS inverse built on ``fac`` (the factorised Hessian) to g.
-
-    The two-loop recursion with H0^-1 = fac.solve: the secant pairs correct
-    the stale Hessian along the directions just travelled, which is where the
-    d-cone's anharmonic soft modes make it wrong.
+    Stored as rows of S and Y (m, n) with the products s_i.y_j (m, m), so that
+    the two-loop recursion is four matrix-vector products with BLAS instead of
+    4m vector operations (~0.5 instead of ~1.9 ms for 20 pairs at paper size).
     """
-    if not pairs:
-        return fac.solve(g)
-    q = g.copy()
-    alphas = []
-    for s, y, rho in reversed(pairs):
-        a_i = rho * float(s @ q)
-        q -= a_i * y
-        alphas.append(a_i)
-    r = fac.solve(q)
-    for (s, y, rho), a_i in zip(pairs, reversed(alphas), strict=True):
-        b = rho * float(y @ r)
-        r += (a_i - b) * s
-    return r
+
+    def __init__(self, memory: int):
+        self.memory = int(memory)
+        self.S = self.Y = None
+        self.SY = np.zeros((0, 0))
+
+    def __len__(self) -> int:
+        return 0 if self.S is None else len(self.S)
+
+    def push(self, s: np.ndarray, y: np.ndarray) -> bool:
+        """Keep (s, y) if its curvature s.y is positive; drop the oldest past ``memory``."""
+        sy = float(s @ y)
+        if not sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
+            return False
+        if self.S is None:
+            self.S, self.Y = s[None, :].copy(), y[None, :].copy()
+            self.SY = np.array([[sy]])
+            return True
+        S = np.vstack([self.S, s])
+        Y = np.vstack([self.Y, y])
+        SY = np.empty((len(S), len(S)))
+        SY[:-1, :-1] = self.SY
+        SY[-1, :] = Y @ s  # s_new . y_j
+        SY[:, -1] = S @ y  # s_i . y_new
+        keep = slice(max(len(S) - self.memory, 0), None)
+        self.S, self.Y, self.SY = S[keep], Y[keep], SY[keep, keep]
+        return True
+
+    def apply(self, fac, g: np.ndarray) -> np.ndarray:
+        """The L-BFGS inverse built on ``fac`` (the factorised Hessian) applied to g.
+
+        The two-loop recursion with H0^-1 = fac.solve, written with the stored
+        products: a_i = rho_i s_i.q_i with q_i = g - sum_{j>i} a_j y_j, then
+        r = H0^-1 (g - Y^T a), b_i = rho_i y_i.r_i, r += S^T (a - b). The secant
+        pairs correct the stale Hessian along the directions just travelled,
+        which is where the d-cone's anharmonic soft modes make it wrong.
+        """
+        if self.S is None:
+            return fac.solve(g)
+        m = len(self.S)
+        rho = 1.0 / np.diag(self.SY)
+        Sg = self.S @ g
+        a = np.zeros(m)
+        for i in range(m - 1, -1, -1):  # newest first
+            a[i] = rho[i] * (Sg[i] - self.SY[i, i + 1:] @ a[i + 1:])
+        r = fac.solve(g - self.Y.T @ a)
+        Yr = self.Y @ r
+        b = np.zeros(m)
+        for i in range(m):  # oldest first
+            b[i] = rho[i] * (Yr[i] + self.SY[:i, i] @ (a[:i] - b[:i]))
+        return r + self.S.T @ (a - b)

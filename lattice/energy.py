@@ -268,6 +268,26 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
     return Term(float(energy), grad, blocks, hinges)
 
 
+@njit(cache=True, error_model="numpy")
+def _rim_kernel(x, R, C_p, rho_min):
+    # energy and gradient of the rim potential in one pass (the line searches'
+    # path; the Hessian blocks are built by the numpy code below)
+    n = x.shape[0]
+    grad = np.empty((n, 3))
+    energy = 0.0
+    for i in range(n):
+        rho = max(np.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1]), rho_min)
+        d = rho - R
+        inv = 1.0 / (d * d + x[i, 2] * x[i, 2])
+        inv4 = inv * inv * inv * inv
+        energy += inv4
+        c = -8.0 * C_p * inv4 * inv  # -4 C_p s^-5 times ds = 2 (d rho_hat, z)
+        grad[i, 0] = c * d * x[i, 0] / rho
+        grad[i, 1] = c * d * x[i, 1] / rho
+        grad[i, 2] = c * x[i, 2]
+    return C_p * energy, grad
+
+
 def rim_potential(
     x: np.ndarray, R: float, C_p: float, hessian: bool = False, rho_min: float = 1e-12
 ) -> Term:
@@ -289,6 +309,10 @@ def rim_potential(
     hessian : bool
         Also return the (N, 3, 3) Hessian blocks.
     """
+    if not hessian:
+        energy, grad = _rim_kernel(np.ascontiguousarray(x, dtype=float), float(R), float(C_p),
+                                   float(rho_min))
+        return Term(float(energy), grad)
     rho = np.maximum(np.hypot(x[:, 0], x[:, 1]), rho_min)
     d = rho - R
     s = d * d + x[:, 2] ** 2

@@ -84,3 +84,16 @@ def test_flat_sheet_has_no_energy_and_no_force():
     for term in (stretching_energy(x, LAT.edges), bending_energy(x, LAT.hinges, 1.0)):
         assert term.energy == pytest.approx(0.0, abs=1e-24)
         assert np.abs(term.gradient).max() < 1e-14
+
+
+def test_rim_kernel_equals_the_array_formula():
+    # the compiled energy-and-gradient pass against the numpy code of the
+    # Hessian path, on points around the rim and one on the axis
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal((500, 3)) * 20.0
+    x[0] = (0.0, 0.0, 1.0)
+    fast = rim_potential(x, 13.0, 2e-6)
+    full = rim_potential(x, 13.0, 2e-6, hessian=True)
+    assert fast.energy == pytest.approx(full.energy, rel=1e-13)
+    np.testing.assert_allclose(fast.gradient, full.gradient, rtol=1e-12,
+                               atol=1e-14 * np.abs(full.gradient).max())

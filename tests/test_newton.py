@@ -115,10 +115,10 @@ def test_lowest_eigenvalues_find_a_deep_negative_one_beside_soft_modes(backend):
 
 def test_chord_secant_pairs_satisfy_the_secant_equation():
     # the L-BFGS inverse built on a stale factorisation maps the newest y to
-    # its s exactly (the BFGS secant condition) and stays symmetric positive
-    # definite on the stored pairs
+    # its s exactly (the BFGS secant condition), is symmetric positive
+    # definite, and equals the textbook two-loop recursion
     from dcone.linalg import SymmetricSolver
-    from dcone.newton import _push_pair, _quasi_newton_solve
+    from dcone.newton import SecantPairs
 
     rng = np.random.default_rng(3)
     n = 12
@@ -126,16 +126,25 @@ def test_chord_secant_pairs_satisfy_the_secant_equation():
     A = M @ M.T + n * np.eye(n)  # the true Hessian
     B = sp.csr_matrix(np.diag(np.diag(A)))  # the stale, factorised one
     fac = SymmetricSolver("splu").factorize(B)
-    pairs = []
+    pairs, kept = SecantPairs(memory=3), []
     for _ in range(4):
         s_ = rng.standard_normal(n)
-        _push_pair(pairs, s_, A @ s_, memory=3)
+        assert pairs.push(s_, A @ s_)
+        kept = [*kept, (s_, A @ s_)][-3:]
     assert len(pairs) == 3
-    s_last, y_last, _ = pairs[-1]
-    assert np.allclose(_quasi_newton_solve(fac, y_last, pairs), s_last, rtol=1e-12, atol=1e-12)
+    s_last, y_last = kept[-1]
+    assert np.allclose(pairs.apply(fac, y_last), s_last, rtol=1e-12, atol=1e-12)
     u, v = rng.standard_normal(n), rng.standard_normal(n)
-    Hu, Hv = _quasi_newton_solve(fac, u, pairs), _quasi_newton_solve(fac, v, pairs)
+    Hu, Hv = pairs.apply(fac, u), pairs.apply(fac, v)
     assert v @ Hu == pytest.approx(u @ Hv, rel=1e-10) and u @ Hu > 0
+
+    q, alphas = u.copy(), []
+    for s_, y_ in reversed(kept):
+        alphas.append((s_ @ q) / (s_ @ y_))
+        q -= alphas[-1] * y_
+    r = fac.solve(q)
+    for (s_, y_), a_ in zip(kept, reversed(alphas), strict=True):
+        r += (a_ - (y_ @ r) / (s_ @ y_)) * s_
+    assert np.allclose(Hu, r, rtol=1e-12, atol=1e-14)
     # a pair of non-positive curvature is not kept
-    _push_pair(pairs, s_last, -y_last, memory=3)
-    assert pairs[-1][0] is s_last and len(pairs) == 3
+    assert not pairs.push(s_last, -y_last) and len(pairs) == 3
