@@ -177,18 +177,19 @@ def newton_minimize(
         diag_scale = max(float(np.max(np.abs(H.diagonal()))), 1e-300)
         mu_min = 1e-12 * diag_scale
         mu = 0.0 if mu_last < mu_min else mu_last / 4
+        # a search from zero (no shift before, e.g. a start far from equilibrium
+        # needing ~1e-3 of the diagonal) grows x16: 6 instead of 10 failed
+        # factorisations there; from a previous shift x4, to stay near the least
+        grow = 16.0 if mu == 0.0 else 4.0
         fac = None
         while mu < 1e12 * diag_scale:
             try:
                 fac = solver.factorize(H, require_pd=True, shift=mu)
                 nfact += 1
                 break
-            except NotPositiveDefinite:
+            except (NotPositiveDefinite, SingularFactorization):
                 nfact += 1
-                mu = max(4 * mu, 1e-8 * diag_scale)
-            except SingularFactorization:
-                nfact += 1
-                mu = max(4 * mu, 1e-8 * diag_scale)
+                mu = max(grow * mu, 1e-8 * diag_scale)
         if fac is None:
             status, detail = 4, f" at iteration {it}"
             break
