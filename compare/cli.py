@@ -2,8 +2,15 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
+
+# numpy's OpenBLAS threads only slow the solvers: their dense operations are
+# small, and their spinning threads fight PARDISO's (MKL's) for the cores -- the
+# paper scene took 14.9 s with both pools on two cores, 8.8 s with OpenBLAS on
+# one (MKL keeps its default). Set before numpy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import typer
 
