@@ -446,7 +446,7 @@ def solve_dcone(
     cp = _estimate_C_p(J, eps_guess, R, a, rim_distance) if calibrate else float(C_p)
     history = []
     through = [None]  # force mode: the deflection at which the sheet ran through the rim
-    prev = None  # (centre height, measured epsilon, tolerance) of the previous pass
+    prev = None  # (centre height, measured epsilon, tolerance, C_p) of the previous pass
     gain = 1.0  # d(epsilon R) / d(centre height), from the secant
     settled = not calibrate and epsilon is None  # nothing to find: one exact pass
     near = False  # C_p settled and epsilon within NEAR x eps_tol: passes go to gtol
@@ -516,12 +516,13 @@ def solve_dcone(
             # and moves epsilon whatever the centre did (by ~1e-4 from 1e-6 to
             # 1e-8 on the paper scene, by 3 % from 1e-4 to 1e-6 on a thin sheet),
             # and such gains came out 0.2 or negative for a true ~1.2
+            # (and at the same C_p: a recalibration moves epsilon too)
             z1 = x[lattice.centre, 2]
-            if (prev is not None and tol == prev[2] and abs(z1 - prev[0]) > 1e-12
+            if (prev is not None and (tol, energy.C_p) == prev[2:] and abs(z1 - prev[0]) > 1e-12
                     and eps_meas != prev[1]):
                 gain = (eps_meas - prev[1]) * R / (z1 - prev[0])
                 gain = min(max(gain, 0.2), 1.5)
-            prev = (z1, eps_meas, tol)
+            prev = (z1, eps_meas, tol, energy.C_p)
             z_contact = z1 + (epsilon - eps_meas) * R / gain - epsilon * R
             done = settled = False
         if done and exact:
