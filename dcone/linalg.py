@@ -220,8 +220,9 @@ class SymmetricSolver:
         c = self._upper_map
         if not (c is not None and len(c[1]) == len(A.indices)
                 and np.array_equal(c[0], A.indptr) and np.array_equal(c[1], A.indices)):
-            if not A.has_sorted_indices:
-                A = A.sorted_indices()
+            if not A.has_canonical_format:  # sorted, duplicates summed
+                A = A.copy()
+                A.sum_duplicates()
             rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
             keep = A.indices >= rows
             indptr = np.concatenate(([0], np.cumsum(np.bincount(rows[keep],
@@ -254,6 +255,7 @@ class SymmetricSolver:
         if solver is None:
             solver = self._solvers[mtype] = _pardiso_solver()
             solver.set_matrix_type(mtype)
+        upper.data = np.ascontiguousarray(upper.data, dtype=float)  # ctypes reads it raw
         if not (upper.indptr.dtype == upper.indices.dtype == np.int32):
             upper = sp.csr_matrix((upper.data, upper.indices.astype(np.int32),
                                    upper.indptr.astype(np.int32)), shape=upper.shape)
