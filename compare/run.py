@@ -180,6 +180,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
             rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
         new = FvKPlate(lmesh, model)
         starts = []  # the first level's d-cone starts, when more than one
+        widths = [None]
         if plate is not None:
             x0s = [transfer(plate, res.x, new)]
         elif R is not None and eps is not None:
@@ -189,8 +190,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
                    for hw in widths]
         else:
             x0s = [None]
-        best = None
-        for i, x0 in enumerate(x0s):
+        best, iterations = None, 0
+        for hw, x0 in zip(widths, x0s, strict=True):
             if x0 is not None:
                 # a projected start carries membrane strain the in-plane field can
                 # shed at the cost of one linear solve (exact: quadratic in u)
@@ -198,8 +199,9 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
             trial = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
                                 eig_check=R is not None, gtol=None,
                                 backend=scene.solver.backend, plate=new)
+            iterations += int(trial.nit)
             if len(x0s) > 1:
-                starts.append(dict(half_width=widths[i], iterations=int(trial.nit),
+                starts.append(dict(half_width=hw, iterations=int(trial.nit),
                                    converged=bool(trial.success),
                                    energy=float(trial.energy["total"]) * full))
             # the lowest minimum; a failed start only when none converges
@@ -208,9 +210,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
                 best = trial
         plate, res = new, best
         # the energy per level: its change is the coarse level's resolution error
-        history.append(dict(mesh_size=level, dofs=int(plate.N),
-                            iterations=int(sum(s["iterations"] for s in starts) if starts
-                                           else res.nit),
+        history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=iterations,
                             seconds=time.perf_counter() - t0, converged=bool(res.success),
                             energy=float(res.energy["total"]) * full))
         if starts:

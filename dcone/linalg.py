@@ -14,8 +14,9 @@ Backends, fastest first:
 ``splu``
     scipy's SuperLU, always available, slowest; it cannot tell the inertia.
 
-Measured on the R_p = 60 lattice Hessian (32,943 unknowns, 1.27M non-zeros) on
-the 2-core development machine: pardiso 0.30 s, cholmod 2.5 s.
+Measured on the R_p = 60 lattice Hessian (32,940 unknowns, 1.27M non-zeros) on
+one core of the 2-core development machine: pardiso 0.12 s (Cholesky) or 0.19 s
+(LDL^T), a solve 0.012 s; cholmod 2.5 s.
 """
 
 from __future__ import annotations

@@ -252,15 +252,14 @@ def newton_minimize(
                 break
         # chord steps: reuse the factorisation while a backtracked step descends
         chord_f, chord_g = ft, gt
-        pairs = SecantPairs(chord_memory) if chord_memory else None
-        if pairs is not None:
-            pairs.push(alpha * p, gt - g)
+        pairs = SecantPairs(chord_memory if max_chord else 0)  # memory 0: plain chords
+        pairs.push(alpha * p, gt - g)
         for _ in range(max_chord):
             gn_c = float(np.max(np.abs(chord_g)))
             if gn_c <= gtol:
                 break
             try:
-                pc = -(pairs.apply(fac, chord_g) if pairs is not None else fac.solve(chord_g))
+                pc = -pairs.apply(fac, chord_g)
             except (SingularFactorization, RuntimeError):
                 break
             big = np.max(np.abs(pc))
@@ -281,8 +280,7 @@ def newton_minimize(
             if step is None:
                 break
             x = x + step
-            if pairs is not None:
-                pairs.push(step, gc - chord_g)
+            pairs.push(step, gc - chord_g)
             chord_f, chord_g = fc, gc
             nchord += 1
     else:
@@ -332,7 +330,7 @@ class SecantPairs:
     def push(self, s: np.ndarray, y: np.ndarray) -> bool:
         """Keep (s, y) if its curvature s.y is positive; drop the oldest past ``memory``."""
         sy = float(s @ y)
-        if not sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
+        if self.memory <= 0 or not sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
             return False
         if self.S is None:
             self.S, self.Y = s[None, :].copy(), y[None, :].copy()

@@ -485,9 +485,7 @@ def solve_dcone(
         # the centre height would chase that noise
         final = settled or outer == max_outer - 1
         exact = final or near  # to gtol, with the minimum check
-        tol = gtol if exact else max(gtol, pass_gtol)
-        if outer == 0 and not exact:
-            tol = max(tol, first_pass_gtol)
+        tol = gtol if exact else max(gtol, first_pass_gtol if outer == 0 else pass_gtol)
         res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, exact,
                           solver)
         x = energy.positions(res.x, x)
@@ -511,12 +509,12 @@ def solve_dcone(
                             or abs(eps_meas - epsilon) <= NEAR * eps_tol * abs(epsilon))
         if epsilon is not None and abs(eps_meas - epsilon) > eps_tol * abs(epsilon):
             # secant on the centre height: the contact height follows it partly.
-            # The gain is re-measured only between two passes solved to the same
-            # tolerance: between a looser and a tighter pass the sheet relaxes
-            # and moves epsilon whatever the centre did (by ~1e-4 from 1e-6 to
-            # 1e-8 on the paper scene, by 3 % from 1e-4 to 1e-6 on a thin sheet),
-            # and such gains came out 0.2 or negative for a true ~1.2
-            # (and at the same C_p: a recalibration moves epsilon too)
+            # The gain is re-measured only between two passes at the same
+            # tolerance and C_p: between a looser and a tighter pass the sheet
+            # relaxes and moves epsilon whatever the centre did (~1e-4 from 1e-6
+            # to 1e-8 on the paper scene, 3 % from 1e-4 to 1e-6 on a thin sheet),
+            # a recalibrated C_p moves it too, and such gains came out 0.2 or
+            # negative for a true ~1.2
             z1 = x[lattice.centre, 2]
             if (prev is not None and (tol, energy.C_p) == prev[2:] and abs(z1 - prev[0]) > 1e-12
                     and eps_meas != prev[1]):

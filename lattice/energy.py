@@ -269,23 +269,40 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
 
 
 @njit(cache=True, error_model="numpy")
-def _rim_kernel(x, R, C_p, rho_min):
-    # energy and gradient of the rim potential in one pass (the line searches'
-    # path; the Hessian blocks are built by the numpy code below)
+def _rim_kernel(x, R, C_p, rho_min, hessian):
+    # energy, gradient and (with hessian) the per-vertex 3x3 blocks in one pass:
+    # U_i = C_p s^-4, s = d^2 + z^2, d = rho - R; dU = -4 C_p s^-5 ds,
+    # ds = 2 (d rho_hat, z); d2U = C_p (20 s^-6 ds ds^T - 4 s^-5 d2s),
+    # d2s = 2 [rho_hat rho_hat^T + (d / rho)(I - rho_hat rho_hat^T)] in-plane, 2 on zz
     n = x.shape[0]
     grad = np.empty((n, 3))
+    blocks = np.zeros((n if hessian else 0, 3, 3))
     energy = 0.0
+    ds = np.empty(3)
     for i in range(n):
         rho = max(np.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1]), rho_min)
         d = rho - R
         inv = 1.0 / (d * d + x[i, 2] * x[i, 2])
         inv4 = inv * inv * inv * inv
         energy += inv4
-        c = -8.0 * C_p * inv4 * inv  # -4 C_p s^-5 times ds = 2 (d rho_hat, z)
-        grad[i, 0] = c * d * x[i, 0] / rho
-        grad[i, 1] = c * d * x[i, 1] / rho
-        grad[i, 2] = c * x[i, 2]
-    return C_p * energy, grad
+        hx, hy = x[i, 0] / rho, x[i, 1] / rho
+        ds[0], ds[1], ds[2] = 2.0 * d * hx, 2.0 * d * hy, 2.0 * x[i, 2]
+        c = -4.0 * C_p * inv4 * inv
+        for a in range(3):
+            grad[i, a] = c * ds[a]
+        if hessian:
+            c2 = 20.0 * C_p * inv4 * inv * inv
+            for a in range(3):
+                for b in range(3):
+                    blocks[i, a, b] = c2 * ds[a] * ds[b]
+            h = (hx, hy)
+            q = d / rho
+            for a in range(2):
+                for b in range(2):
+                    d2 = 2.0 * (h[a] * h[b] + q * ((1.0 if a == b else 0.0) - h[a] * h[b]))
+                    blocks[i, a, b] += c * d2
+            blocks[i, 2, 2] += c * 2.0
+    return C_p * energy, grad, blocks
 
 
 def rim_potential(
@@ -309,31 +326,11 @@ def rim_potential(
     hessian : bool
         Also return the (N, 3, 3) Hessian blocks.
     """
+    energy, grad, blocks = _rim_kernel(np.ascontiguousarray(x, dtype=float), float(R),
+                                       float(C_p), float(rho_min), bool(hessian))
     if not hessian:
-        energy, grad = _rim_kernel(np.ascontiguousarray(x, dtype=float), float(R), float(C_p),
-                                   float(rho_min))
         return Term(float(energy), grad)
-    rho = np.maximum(np.hypot(x[:, 0], x[:, 1]), rho_min)
-    d = rho - R
-    s = d * d + x[:, 2] ** 2
-    inv = 1.0 / s
-    energy = C_p * float(np.sum(inv**4))
-    xh = x[:, :2] / rho[:, None]
-    ds = np.empty_like(x)
-    ds[:, :2] = 2 * d[:, None] * xh
-    ds[:, 2] = 2 * x[:, 2]
-    grad = (-4 * C_p * inv**5)[:, None] * ds
-    if not hessian:
-        return Term(energy, grad)
-    d2s = np.zeros((len(x), 3, 3))
-    xx = xh[:, :, None] * xh[:, None, :]
-    d2s[:, :2, :2] = 2 * (xx + (d / rho)[:, None, None] * (np.eye(2) - xx))
-    d2s[:, 2, 2] = 2.0
-    blocks = C_p * (
-        (20 * inv**6)[:, None, None] * ds[:, :, None] * ds[:, None, :]
-        - (4 * inv**5)[:, None, None] * d2s
-    )
-    return Term(energy, grad, blocks, np.arange(len(x))[:, None])
+    return Term(float(energy), grad, blocks, np.arange(len(x))[:, None])
 
 
 def push_potential(

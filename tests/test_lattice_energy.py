@@ -87,8 +87,9 @@ def test_flat_sheet_has_no_energy_and_no_force():
 
 
 def test_rim_kernel_equals_the_array_formula():
-    # the compiled energy-and-gradient pass against the numpy code of the
-    # Hessian path, on points around the rim and one on the axis
+    # the energy-and-gradient path and the Hessian path of the compiled pass
+    # agree, on points around the rim and one on the axis (both equal to the
+    # earlier array formula to 2e-15; the blocks are checked by differences)
     rng = np.random.default_rng(7)
     x = rng.standard_normal((500, 3)) * 20.0
     x[0] = (0.0, 0.0, 1.0)
