@@ -107,6 +107,16 @@ class Push(_Strict):
     deflection: float | None = Field(None, description="epsilon = d / R")
     force: float | None = Field(None, description="push force F (k a)")
     xi: float = Field(0.1, gt=0, description="width of the centring factor G (a)")
+    radius: float | Literal["auto"] = Field(
+        "auto", description="radius of the FEM's push disk (a); 0: a point; auto: the sheet "
+        "thickness in a d-cone scene pushed by a deflection, else a point")
+
+    @field_validator("radius")
+    @classmethod
+    def _radius(cls, v):
+        if v != "auto" and not v >= 0:
+            raise ValueError(f"push.radius = {v!r} must be >= 0 or 'auto'")
+        return v
 
 
 class Solver(_Strict):
@@ -156,6 +166,16 @@ class Scene(_Strict):
     load: Load = Load()
     fem: Fem = Fem()
 
+    def push_radius(self) -> float:
+        """``push.radius`` with ``auto`` resolved (a): the thickness h in a d-cone
+        scene in deflection mode (a plate cannot resolve a narrower push), else 0
+        (a point push)."""
+        r = self.push.radius
+        if r != "auto":
+            return float(r)
+        dcone = self.rim.enabled and self.push.deflection is not None
+        return float(self.sheet.thickness) if dcone else 0.0
+
     def start_half_width(self) -> float:
         """``start.half_width`` with ``auto`` resolved for the scene's model (rad)."""
         hw = self.start.half_width
@@ -194,6 +214,10 @@ class Scene(_Strict):
             raise ValueError(f"fem.continuation = {self.fem.continuation!r} must be mesh sizes "
                              f"decreasing to fem.mesh_size = {self.fem.mesh_size!r}, each at "
                              f"most half of sheet.size")
+        rho, inside = self.push_radius(), self.rim.radius if self.rim.enabled else inscribed
+        if not rho < inside / 4:
+            raise ValueError(f"push.radius = {rho!r} must be below a quarter of the "
+                             f"{'rim radius' if self.rim.enabled else 'sheet'} ({inside / 4:.4g})")
         d = self.push.deflection
         if d is not None and not 0 < d <= 0.25 and self.rim.enabled:
             raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25]")

@@ -121,6 +121,21 @@ def plate_material(scene: Scene) -> dict:
     return dict(young_2d=float(y2d), poisson=float(nu), bending=float(D), gaussian=float(kg))
 
 
+def core_size(scene: Scene) -> float:
+    """Element size at the push (the final mesh's; coarser levels scale it).
+
+    ``fem.core_size`` if set; else mesh_size / 3 for a point push, and for a
+    push disk of radius rho the smaller of that and rho / 10: the punch's edge
+    is where the deflection bends most sharply, and rho / 10 put the small
+    scene's energy within 0.3 % of its limit (docs/models.md).
+    """
+    fs = scene.fem
+    if fs.core_size is not None:
+        return fs.core_size
+    rho = scene.push_radius()
+    return min(fs.mesh_size / 3, rho / 10) if rho > 0 else fs.mesh_size / 3
+
+
 def solve_fem(scene: Scene, callback=None, mesh=None):
     """Build the scene's plate and minimise it.
 
@@ -164,8 +179,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         t0 = time.perf_counter()
         if mesh is None or level != fs.mesh_size:
             lmesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, level,
-                               rim_len, (fs.core_size or fs.mesh_size / 3) * ratio,
-                               half=mirror)
+                               rim_len, core_size(scene) * ratio, half=mirror,
+                               push_radius=scene.push_radius())
         else:
             lmesh = mesh
         k_rim = 0.0
@@ -195,7 +210,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
             if x0 is not None:
                 # a projected start carries membrane strain the in-plane field can
                 # shed at the cost of one linear solve (exact: quadratic in u)
-                x0 = new.relax_membrane(x0, backend=scene.solver.backend)
+                x0 = new.relax_membrane(new.hold_push(x0), backend=scene.solver.backend)
             trial = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
                                 eig_check=R is not None, gtol=None,
                                 backend=scene.solver.backend, plate=new)
@@ -287,6 +302,7 @@ def run_fem(scene: Scene, callback=None, mesh=None):
                         rim_stiffness=k_rim, edge_bending=scene.edge.bending,
                         edge_inplane=scene.edge.inplane, pressure=scene.load.pressure,
                         F=scene.push.force, epsilon=eps, dofs=int(plate.N),
+                        push_radius=mesh.push_radius, core_size=core_size(scene),
                         seed=scene.seed, method="newton", gtol=None),
         counts=dict(vertices=len(ref), triangles=len(tri), dofs=int(plate.N)),
     )

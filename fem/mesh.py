@@ -1,5 +1,5 @@
-"""gmsh meshes of the sheet (disk or regular hexagon) with the rim circle and
-the centre embedded, refined near both.
+"""gmsh meshes of the sheet (disk or regular hexagon) with the rim circle, the
+centre and the push circle embedded, refined near them.
 
 The physics core gets plain arrays; gmsh runs here and nowhere else.
 """
@@ -27,6 +27,10 @@ class SheetMesh:
         Index of the vertex at the origin.
     boundary_edges : (B, 2) int array
         Edges on the outer boundary.
+    symmetry_edges : (S, 2) int array or None
+        Edges on the mirror line y = 0 of a half sheet.
+    push_radius : float
+        Radius of the push disk embedded as a circle of mesh edges (0: none).
     """
 
     points: np.ndarray
@@ -35,6 +39,14 @@ class SheetMesh:
     centre: int
     boundary_edges: np.ndarray
     symmetry_edges: np.ndarray | None = None
+    push_radius: float = 0.0
+
+    def push_vertices(self) -> np.ndarray:
+        """Indices of the vertices in the closed push disk r <= push_radius."""
+        if not self.push_radius > 0:
+            return np.array([self.centre], dtype=np.int64)
+        r = np.hypot(self.points[:, 0], self.points[:, 1])
+        return np.flatnonzero(r <= self.push_radius * (1 + 1e-9))
 
     @property
     def is_half(self) -> bool:
@@ -93,6 +105,7 @@ def sheet_mesh(
     core_size: float | None = None,
     refine_width: float | None = None,
     half: bool = False,
+    push_radius: float = 0.0,
 ) -> SheetMesh:
     """Mesh a disk of radius ``size`` or a hexagon of side ``size`` with gmsh.
 
@@ -108,12 +121,16 @@ def sheet_mesh(
     mesh_size : float
         Element size away from the rim and the core.
     rim_size, core_size : float, optional
-        Element size at the rim circle and at the centre (default mesh_size / 3).
+        Element size at the rim circle and at the centre, or at the push circle
+        when there is one (default mesh_size / 3).
     refine_width : float, optional
         Distance over which the size grows back to ``mesh_size`` (default 0.25 size).
     half : bool
         Mesh only the half y >= 0 (for mirror symmetry about the x axis); the
         edges on y = 0 are returned as ``symmetry_edges``.
+    push_radius : float
+        Radius of the centre push disk (:class:`fem.plate.PlateModel`), embedded
+        as a circle of mesh edges so that the punch's edge is exact (0: a point).
 
     Returns
     -------
@@ -123,6 +140,9 @@ def sheet_mesh(
         raise ValueError(f"sheet.shape must be 'disk' or 'hexagon', got {shape!r}")
     if not mesh_size > 0:
         raise ValueError(f"fem.mesh_size must be positive, got {mesh_size!r}")
+    if not 0 <= push_radius < (size if rim_radius is None else rim_radius):
+        raise ValueError(f"push.radius = {push_radius!r} must be >= 0 and inside the "
+                         f"{'sheet' if rim_radius is None else 'rim'}")
     gmsh = _import_gmsh()
     rim_size = mesh_size / 3 if rim_size is None else rim_size
     core_size = mesh_size / 3 if core_size is None else core_size
@@ -149,22 +169,30 @@ def sheet_mesh(
             surf = cut[0][1]
         centre = occ.addPoint(0, 0, 0)
         tools = [(0, centre)]
-        if rim_radius is not None:
-            rim = occ.addCircle(0, 0, 0, rim_radius, angle1=0.0, angle2=np.pi) if half else \
-                occ.addCircle(0, 0, 0, rim_radius)
-            tools.append((1, rim))
+        for radius in (rim_radius, push_radius or None):
+            if radius is not None:
+                circle = occ.addCircle(0, 0, 0, radius, angle1=0.0, angle2=np.pi) if half \
+                    else occ.addCircle(0, 0, 0, radius)
+                tools.append((1, circle))
         out, _ = occ.fragment([(2, surf)], tools)
         occ.synchronize()
-        # curves on the rim circle and the centre point after fragmenting
-        rim_curves = []
-        if rim_radius is not None:
+
+        def curves_on_circle(radius):
+            # the curves a circle was cut into by fragmenting
+            if radius is None:
+                return []
+            tags = []
             for _, tag in gmsh.model.getEntities(1):
                 lo, hi = gmsh.model.getParametrizationBounds(1, tag)
                 ts = np.linspace(float(lo[0]), float(hi[0]), 5)
                 xyz = np.asarray(gmsh.model.getValue(1, tag, [float(t) for t in ts]))
                 r = np.hypot(xyz[0::3], xyz[1::3])
-                if np.allclose(r, rim_radius, rtol=1e-9, atol=1e-9):
-                    rim_curves.append(tag)
+                if np.allclose(r, radius, rtol=1e-9, atol=1e-9):
+                    tags.append(tag)
+            return tags
+
+        rim_curves = curves_on_circle(rim_radius)
+        push_curves = curves_on_circle(push_radius or None)
         field = gmsh.model.mesh.field
 
         def refine_near(key, tags, size_min):
@@ -181,7 +209,10 @@ def sheet_mesh(
 
         centre_pts = [t for _, t in gmsh.model.getEntities(0)
                       if np.hypot(*np.asarray(gmsh.model.getValue(0, t, []))[:2]) < 1e-12]
-        fields = [refine_near("PointsList", centre_pts, core_size)]
+        # the core size at the push circle when there is one (the punch's edge
+        # is where the deflection's curvature concentrates), else at the centre
+        fields = [refine_near("CurvesList", push_curves, core_size) if push_curves
+                  else refine_near("PointsList", centre_pts, core_size)]
         if rim_curves:
             fields.append(refine_near("CurvesList", rim_curves, rim_size))
         f_min = gmsh.model.mesh.field.add("Min")
@@ -231,7 +262,7 @@ def sheet_mesh(
     if half:
         on_line = np.abs(pts[:, 1]) <= 1e-9 * size
         sym = bnd[on_line[bnd].all(axis=1)]
-    return SheetMesh(pts, tri, rim_e, centre_idx, bnd, sym)
+    return SheetMesh(pts, tri, rim_e, centre_idx, bnd, sym, float(push_radius))
 
 
 def mirror_surface(reference: np.ndarray, deformed: np.ndarray, triangles: np.ndarray,
@@ -285,4 +316,4 @@ def mirrored_mesh(half: SheetMesh) -> SheetMesh:
         e = edges_from_triangles(tri)
         rim = e[(np.abs(r[e] - R) <= 1e-9 * max(R, 1.0)).all(axis=1)]
     return SheetMesh(pts, tri, rim, int(np.argmin(np.hypot(pts[:, 0], pts[:, 1]))),
-                     boundary_edges(tri), None)
+                     boundary_edges(tri), None, half.push_radius)

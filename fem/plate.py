@@ -11,7 +11,10 @@ Unknowns: in-plane displacement u (vector P2 Lagrange) and deflection w
     N = \frac{Y_{2D}}{1-\nu^2}\,[(1-\nu)\,\varepsilon + \nu\,\operatorname{tr}\varepsilon\,I],
 
 minus the work of a uniform pressure q and a centre force F, plus a unilateral
-penalty on the embedded rim circle. The residual and the tangent are written
+penalty on the embedded rim circle. The centre push acts at the centre vertex
+or, when the mesh embeds a push circle of radius rho, through a disk: a rigid
+flat punch (w = w(0) and grad w = 0 on r <= rho) in deflection mode, a uniform
+pressure F / (pi rho^2) on r <= rho in force mode. The residual and the tangent are written
 out by hand (no autodiff); the Newton minimiser is :func:`dcone.newton.newton_minimize`.
 """
 
@@ -42,9 +45,12 @@ class PlateModel:
     pressure : float
         Uniform load q along +z.
     force : float or None
-        Centre point force F along +z.
+        Centre force F along +z: at the centre vertex, or spread uniformly over
+        the push disk when the mesh has one.
     deflection : float or None
-        Prescribed centre deflection w(0) (the reaction is reported).
+        Prescribed centre deflection w(0) (the reaction is reported). With a
+        push circle in the mesh (``SheetMesh.push_radius`` > 0) the whole disk
+        is held flat at this height (a rigid punch glued to the sheet).
     rim_radius : float or None
         Rim circle (contact unilateral: w <= rim_height there).
     rim_height : float
@@ -126,6 +132,7 @@ class FvKPlate:
         self._facet_index = None
         # a fresh element per mesh: Morley caches its basis on the instance
         elem = ElementVector(Lag()) * ElementTriMorley()
+        self.intorder = intorder
         self.basis = Basis(m, elem, intorder=intorder)
         self.N = self.basis.N
         self.w_nodal = self.basis.nodal_dofs[2]
@@ -133,6 +140,18 @@ class FvKPlate:
         self.w_dofs = np.asarray(self.basis.split_indices()[1])
         self.centre = int(mesh.centre)
         self.centre_w = int(self.w_nodal[self.centre])
+        # the push: the centre's w dof, or every w dof of the push disk (vertex
+        # values, and the normal slopes at the midpoints of edges in the disk)
+        inside = np.zeros(len(mesh.points), dtype=bool)
+        inside[mesh.push_vertices()] = True
+        self.push_w = np.asarray(self.w_nodal[inside], dtype=np.int64)
+        edges_in = inside[m.facets].all(axis=0)
+        self.push_slopes = np.asarray(self.basis.get_dofs(np.flatnonzero(edges_in))
+                                      .facet.get("u_n^2", np.zeros(0, dtype=np.int64)),
+                                      dtype=np.int64).ravel()
+        self._push_load = None
+        if model.force and mesh.push_radius > 0:
+            self._push_load = self._pad_load(mesh.push_radius, model.force)
         self.rim_basis = None
         if model.rim_radius is not None and len(mesh.rim_edges) and model.rim_stiffness > 0:
             self.rim_basis = FacetBasis(m, ElementVector(Lag()) * ElementTriMorley(),
@@ -147,6 +166,25 @@ class FvKPlate:
         mask[self.free] = True
         self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
                                  model.kappa_g, model.pressure, mask)
+
+    def _pad_load(self, rho: float, force: float) -> np.ndarray:
+        """Load vector (N,) of a uniform pressure of resultant F on the disk r <= rho."""
+        from skfem import Basis, LinearForm
+
+        m = self.skmesh
+        centroid = m.p[:, m.t].mean(axis=1)
+        cells = np.flatnonzero(np.hypot(*centroid) < rho)
+        # over the polygon the embedded circle bounds, so that the load is F exactly
+        a, b, c = (m.p[:, m.t[i, cells]] for i in range(3))
+        area = 0.5 * np.abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+        q = force / float(area.sum())
+        sub = Basis(m, self.basis.elem, intorder=self.intorder, elements=cells)
+
+        @LinearForm
+        def pad(v, z, _):
+            return q * z
+
+        return pad.assemble(sub)
 
     def facets_of(self, edges) -> np.ndarray:
         """scikit-fem facet indices of mesh ``edges`` (E, 2)."""
@@ -179,7 +217,7 @@ class FvKPlate:
             sd = b.get_dofs(self.facets_of(self.mesh.symmetry_edges))
             fixed += [sd.nodal["u^2^1"], sd.facet["u^2^1"], sd.facet["u_n^2"]]
         if md.deflection is not None:
-            fixed.append([self.centre_w])
+            fixed += [self.push_w, self.push_slopes]
         if md.fix_deflection:
             fixed.append(self.w_dofs)
         return np.unique(np.concatenate([np.ravel(f) for f in fixed]).astype(np.int64))
@@ -257,7 +295,10 @@ class FvKPlate:
         out["rim"] = float(f["rim_energy"].assemble(self.rim_basis,
                                                     prev=self.rim_basis.interpolate(x))) \
             if self.rim_basis is not None else 0.0
-        out["push"] = -self.model.force * x[self.centre_w] if self.model.force else 0.0
+        if self._push_load is not None:
+            out["push"] = -float(self._push_load @ x)
+        else:
+            out["push"] = -self.model.force * x[self.centre_w] if self.model.force else 0.0
         return out
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
@@ -265,7 +306,9 @@ class FvKPlate:
         g = self.fast.gradient(x)
         if self.rim_basis is not None:
             g = g + f["rim_residual"].assemble(self.rim_basis, prev=self.rim_basis.interpolate(x))
-        if self.model.force:
+        if self._push_load is not None:
+            g = g - self._push_load
+        elif self.model.force:
             g[self.centre_w] -= self.model.force
         return g
 
@@ -342,10 +385,26 @@ class FvKPlate:
         return out
 
     def initial(self) -> np.ndarray:
-        x = np.zeros(self.N)
+        return self.hold_push(np.zeros(self.N))
+
+    def hold_push(self, x: np.ndarray) -> np.ndarray:
+        """``x`` with the push's w dofs at the prescribed deflection (deflection mode)."""
+        x = np.array(x, dtype=float)
         if self.model.deflection is not None:
-            x[self.centre_w] = self.model.deflection
+            x[self.push_w] = self.model.deflection
+            x[self.push_slopes] = 0.0
         return x
+
+    def push_reaction(self, x: np.ndarray) -> float:
+        """d E / d w(0): the force the push exerts on the sheet along +z.
+
+        In deflection mode the derivative of the energy with respect to a rigid
+        move of the push (all its vertex values together); in force mode the
+        applied force.
+        """
+        if self.model.deflection is None:
+            return float(self.model.force or 0.0)
+        return float(self.gradient(x)[self.push_w].sum())
 
     def deflection_at_vertices(self, x: np.ndarray) -> np.ndarray:
         return x[self.w_nodal]
@@ -365,13 +424,13 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     -------
     OptimizeResult
         ``x`` (all dofs), ``plate`` (:class:`FvKPlate`), ``energy`` dict,
-        ``centre_deflection``, ``reaction`` (d E / d w(0) in deflection mode),
+        ``centre_deflection``, ``reaction`` (:meth:`FvKPlate.push_reaction`),
         plus the minimiser's fields.
     """
     from dcone.newton import newton_minimize
 
     plate = FvKPlate(mesh, model) if plate is None else plate
-    x = plate.initial() if x0 is None else np.array(x0, dtype=float)
+    x = plate.initial() if x0 is None else plate.hold_push(x0)
     fun = plate.objective(x)
     if gtol is None:
         # relative to the loads and to the start's out-of-balance force
@@ -388,5 +447,5 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     res.energy = plate.energy_terms(x)
     res.energy["total"] = float(sum(res.energy.values()))
     res.centre_deflection = float(x[plate.centre_w])
-    res.reaction = float(plate.gradient(x)[plate.centre_w] + (model.force or 0.0))
+    res.reaction = plate.push_reaction(x)
     return res

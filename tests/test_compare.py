@@ -2,16 +2,20 @@
 
 The FEM plate is the lattice-equivalent one with the lattice's Gaussian modulus
 (kappa_G = -4 kappa / 3), mirror half sheet, started from its own lifted
-half-width (0.7 rad). Measured differences (FEM - lattice) / |lattice| at FEM
-mesh sizes 2 / 1 / 0.7 a (continuation from the coarser ones):
+half-width (0.7 rad), pushed by its default punch of radius h = 0.1 a (the
+lattice pushes one vertex; docs/models.md, "The push"). Measured differences
+(FEM - lattice) / |lattice| at FEM mesh size 2 a, with the punch and (session
+5) with a held point:
 
-    push force            -6.8 %  -6.5 %  -5.7 %
-    slope along OP        +3.5 %  +3.5 %  +3.2 %
-    aperture              -11 %   -13 %   -12 %
-    sector band int|K|    -10.4 % -7.1 %  -5.5 %
-    sector band int K     -91 %   -23 %   -16 %   (|int K| / int|K| ~ 0.1: a cancellation)
-    K_rim / K0            -21 %   +26 %   +31 %   (not mesh-converged: the rim contact line)
-    stretch + bend        -5.3 %  (mesh 2)
+                          punch    point
+    push force            +3.0 %   -6.8 %
+    slope along OP        +2.9 %   +3.5 %
+    aperture              -14 %    -11 %
+    sector band int|K|    -0.1 %   -10.4 %
+    sector band int K     -128 %   -91 %    (|int K| / int|K| ~ 0.1: a cancellation)
+    K_rim / K0            -54 %    -21 %    (not mesh-converged: the rim contact line;
+                                             point at meshes 1 / 0.7: +26 / +31 %)
+    stretch + bend        -4.4 %   -5.3 %
 
 The tolerances below are these, rounded up. (From the lattice's start
 half-width, 1.0 rad, the plate stopped in a minimum 2.5 % higher in energy
@@ -73,14 +77,14 @@ def test_models_agree_on_the_small_scene(small_comparison):
     m = cmp["measures"]
     assert m["lifted_regions"]["lattice"] == m["lifted_regions"]["fem"] == 1
     assert abs(m["epsilon"]["rel_diff"]) < 1e-3
-    assert abs(m["push_force"]["rel_diff"]) < 0.08
-    assert abs(m["profile_slope_OP"]["rel_diff"]) < 0.06
-    assert abs(m["aperture_deg"]["rel_diff"]) < 0.16
-    assert abs(m["curvature.sector_band.int_abs_K"]["rel_diff"]) < 0.12
-    assert abs(m["curvature.K_rim_over_K0"]["rel_diff"]) < 0.40
+    assert abs(m["push_force"]["rel_diff"]) < 0.05
+    assert abs(m["profile_slope_OP"]["rel_diff"]) < 0.05
+    assert abs(m["aperture_deg"]["rel_diff"]) < 0.18
+    assert abs(m["curvature.sector_band.int_abs_K"]["rel_diff"]) < 0.05
+    assert abs(m["curvature.K_rim_over_K0"]["rel_diff"]) < 0.65
     assert m["curvature.K_rim_over_K0"]["fem"] < 0  # negative at the rim in both
     el = {k: m["energy.stretch"][k] + m["energy.bend"][k] for k in ("lattice", "fem")}
-    assert el["fem"] == pytest.approx(el["lattice"], rel=0.08)
+    assert el["fem"] == pytest.approx(el["lattice"], rel=0.06)
 
 
 def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
