@@ -97,7 +97,8 @@ def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
     # and the sector band's int |K| leaves the lattice's
     d_matched = cmp["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
     d_other = mis["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
-    assert abs(d_matched) < 0.12 and d_other > 0.13  # measured -0.104 and +0.150
+    # measured -0.001 and +0.241 with the punch (-0.104 and +0.150 with a held point)
+    assert abs(d_matched) < 0.05 and d_other > 0.13
     assert d_other - d_matched > 0.2
 
 
