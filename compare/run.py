@@ -121,19 +121,23 @@ def plate_material(scene: Scene) -> dict:
     return dict(young_2d=float(y2d), poisson=float(nu), bending=float(D), gaussian=float(kg))
 
 
-def core_size(scene: Scene) -> float:
-    """Element size at the push (the final mesh's; coarser levels scale it).
+def core_size(scene: Scene, level: float | None = None) -> float:
+    """Element size at the push on the mesh of size ``level`` (default the final one).
 
-    ``fem.core_size`` if set; else mesh_size / 3 for a point push, and for a
-    push disk of radius rho the smaller of that and rho / 10: the punch's edge
-    is where the deflection bends most sharply, and rho / 10 put the small
-    scene's energy within 0.3 % of its limit (docs/models.md).
+    ``fem.core_size`` if set, scaled with the level (as the rim size); else
+    level / 3 for a point push, and for a push disk of radius rho the smaller of
+    that and rho / 10: the punch's edge is where the deflection bends most
+    sharply, and rho / 10 put the small scene's energy within 0.7 % of rho / 20
+    (docs/models.md). This depends on the level only, not on the final mesh,
+    so a continuation ladder's levels are the same meshes whatever mesh it ends
+    on: the sizes of a mesh study lie on one solution branch.
     """
     fs = scene.fem
+    level = fs.mesh_size if level is None else level
     if fs.core_size is not None:
-        return fs.core_size
+        return fs.core_size * level / fs.mesh_size
     rho = scene.push_radius()
-    return min(fs.mesh_size / 3, rho / 10) if rho > 0 else fs.mesh_size / 3
+    return min(level / 3, rho / 10) if rho > 0 else level / 3
 
 
 def solve_fem(scene: Scene, callback=None, mesh=None):
@@ -172,14 +176,14 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
     history = []
     res = plate = None
     for level in levels:
-        # every level keeps the final mesh's grading (rim and core sizes relative
-        # to the bulk size) and its own penalty rule
+        # every level keeps the final mesh's grading (the rim size relative to the
+        # bulk size; the core size from core_size) and its own penalty rule
         ratio = level / fs.mesh_size
         rim_len = (fs.rim_size or fs.mesh_size / 3) * ratio
         t0 = time.perf_counter()
         if mesh is None or level != fs.mesh_size:
             lmesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, level,
-                               rim_len, core_size(scene) * ratio, half=mirror,
+                               rim_len, core_size(scene, level), half=mirror,
                                push_radius=scene.push_radius())
         else:
             lmesh = mesh
