@@ -7,7 +7,9 @@ its continuation levels), Newton iterations, dofs, the region integrals of
 ``curvature_continuum`` and the shape measures; the error of each against the
 finest size, relative to the region's int |K| (int K is a near-cancellation:
 |int K| / int |K| ~ 0.05-0.25, so its relative error is not a useful scale),
-with the observed convergence order where three sizes allow it.
+and the Richardson limit of each quantity from the three finest sizes with its
+order and floor (the difference to the limit from the three before), where the
+differences are monotone.
 
     python benchmarks/bench_fem.py --out benchmarks/results [--sizes 6 4 3 2 1.5]
 
@@ -18,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import time
 from pathlib import Path
@@ -44,24 +45,31 @@ def errors_against(runs, ref):
     return out
 
 
-def observed_orders(three):
-    """Order p from three sizes h1 > h2 > h3: (h1^p - h2^p) / (h2^p - h3^p) = d12 / d23."""
-    from scipy.optimize import brentq
+def richardson_limits(runs):
+    """Richardson limits of every region integral, the energy and the push force.
 
-    h = [r["mesh_size"] for r in three]
+    :func:`compare.bench.richardson` on the three finest sizes (value, order p)
+    and on the three before them; the floor is the two limits' difference, the
+    reference's own precision. Scales as in :func:`errors_against` (region
+    integrals by the finest int |K|, energy and force by their own value).
+    ``None`` where the three differences are not monotone (no asymptotic regime).
+    """
+    from compare.bench import richardson
+
+    h = [r["mesh_size"] for r in runs]
+    series = {f"{k}.{q}": ([r["bands"][k][q] for r in runs],
+                           abs(runs[-1]["bands"][k]["int_abs_K"]))
+              for k in KEYS for q in ("int_K", "int_abs_K")}
+    for q in ("energy", "push_force"):
+        series[q] = ([r[q] for r in runs], abs(runs[-1][q]))
     out = {}
-    for k in KEYS:
-        for q in ("int_K", "int_abs_K"):
-            v = [r["bands"][k][q] for r in three]
-            ratio = (v[0] - v[1]) / (v[1] - v[2]) if v[1] != v[2] else math.inf
-
-            def f(p, ratio=ratio):
-                return (h[0] ** p - h[1] ** p) / (h[1] ** p - h[2] ** p) - ratio
-
-            try:
-                out[f"{k}.{q}"] = float(brentq(f, 0.05, 8.0))
-            except ValueError:  # no monotone convergence over these sizes
-                out[f"{k}.{q}"] = None
+    for name, (v, scale) in series.items():
+        ref, p = richardson(v, h)
+        prev, _ = richardson(v[:-1], h[:-1])
+        out[name] = dict(
+            richardson=ref, order=p,
+            floor=abs(ref - prev) / scale if ref is not None and prev is not None else None,
+            error_finest=abs(v[-1] - ref) / scale if ref is not None else None)
     return out
 
 
@@ -108,11 +116,11 @@ def main():
     if len(ok) >= 2:
         for r, e in zip(ok, errors_against(ok, ok[-1]), strict=True):
             r["error_vs_finest"] = e
-    if len(ok) >= 3:
-        ok[-1]["observed_orders"] = observed_orders(ok[-3:])
+    limits = richardson_limits(ok) if len(ok) >= 3 else {}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "fem.json").write_text(json.dumps(dict(
-        scene=args.preset, symmetry=args.symmetry, runs=runs, provenance=provenance()),
+        scene=args.preset, symmetry=args.symmetry, runs=runs, richardson=limits,
+        provenance=provenance()),
         indent=2) + "\n")
 
 
