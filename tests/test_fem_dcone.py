@@ -19,9 +19,11 @@ def test_fem_paper_dcone_converges_with_one_fold(fem_paper):
     assert result["lifted_regions"] == 1
     assert min(result["hessian_lowest_eigenvalues"]) > -1e-10
     assert result["epsilon"] == pytest.approx(0.095, rel=1e-9)
-    # measured -0.0905 (lattice -0.0930, paper -0.092) on this coarse mesh
+    # measured -0.0905 with a held point (session 5; lattice -0.0930, paper -0.092)
+    # on this coarse mesh; the punch passes too
     assert result["profile_slope_OP"] == pytest.approx(-0.092, abs=0.005)
-    # the rim carries the push (reaction measured 1.114e-3 k a; lattice 1.106e-3)
+    # the rim carries the push (reaction measured 1.114e-3 k a with a held point;
+    # lattice 1.106e-3)
     assert result["push_force"] > 0
     assert abs(result["curvature"]["deficit_sum"]) < 1e-10
     # the sheet does not pass through the rim: penalty penetration far below h

@@ -131,7 +131,8 @@ def _large_deflection_errors(mesh_sizes, load, value):
     return ref / H_PLATE, errors
 
 
-@pytest.mark.parametrize(("load", "value"), [("q", 0.4), ("q", 1.0), ("q", 3.0), ("F", 1.0)])
+@pytest.mark.parametrize(("load", "value"), [
+    ("q", 0.4), pytest.param("q", 1.0, marks=pytest.mark.slow), ("q", 3.0), ("F", 1.0)])
 def test_large_deflection_against_axisymmetric_reference(load, value):
     w0h, errors = _large_deflection_errors([0.05, 0.03], load, value)
     assert 0.5 <= w0h <= 2.0  # nonlinear: w0/h from 0.54 to 1.72
