@@ -12,10 +12,11 @@ Unknowns: in-plane displacement u (vector P2 Lagrange) and deflection w
 
 minus the work of a uniform pressure q and a centre force F, plus a unilateral
 penalty on the embedded rim circle. The centre push acts at the centre vertex
-or, when the mesh embeds a push circle of radius rho, through a disk: a rigid
-flat punch (w = w(0) and grad w = 0 on r <= rho) in deflection mode, a uniform
-pressure F / (pi rho^2) on r <= rho in force mode. The residual and the tangent are written
-out by hand (no autodiff); the Newton minimiser is :func:`dcone.newton.newton_minimize`.
+or, when the mesh embeds a push circle of radius rho, through that disk: a
+rigid flat punch (w = w(0) and grad w = 0 on r <= rho) in deflection mode, a
+uniform pressure of resultant F on r <= rho in force mode. The residual and the
+tangent are written out by hand (no autodiff); the Newton minimiser is
+:func:`dcone.newton.newton_minimize`.
 """
 
 from __future__ import annotations
