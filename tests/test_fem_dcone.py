@@ -66,13 +66,15 @@ def test_mirror_symmetry_on_the_same_mesh():
     # mirror half stops in a minimum 2.1 % higher (1.7368e-3 against 1.7011e-3;
     # the full sheet reaches the same 1.7093e-3 from either) - which minimum a
     # start finds depends on the scene (docs/models.md)
-    from compare.run import run_fem
+    from compare.run import core_size, run_fem
     from fem.mesh import mirrored_mesh, sheet_mesh
 
     base = ["sheet.shape=disk", "sheet.size=52", "fem.mesh_size=4.0", "start.half_width=1.0"]
     half = load_scene(preset="paper", model="fem", overrides=[*base, "fem.symmetry=mirror"])
     rm, _ = run_fem(half)
-    full_mesh = mirrored_mesh(sheet_mesh("disk", 52.0, 38.0, 4.0, half=True))
+    # the half scene's own mesh (rim at mesh/3, the punch's circle and core size)
+    full_mesh = mirrored_mesh(sheet_mesh("disk", 52.0, 38.0, 4.0, 4.0 / 3, core_size(half),
+                                         half=True, push_radius=half.push_radius()))
     full = load_scene(preset="paper", model="fem", overrides=[*base, "start.fold_angle=0.0"])
     rf, _ = run_fem(full, mesh=full_mesh)
     assert rm["converged"] and rf["converged"]
