@@ -76,6 +76,9 @@ class Fem(_Strict):
     mesh_size: float = Field(3.0, gt=0, description="element size away from rim and core")
     rim_size: float | None = Field(None, gt=0)
     core_size: float | None = Field(None, gt=0)
+    core_grading: float | None = Field(
+        None, gt=0, description="slope of the element size away from the push (None: "
+        "grow to mesh_size over a quarter of the sheet)")
     element: Literal["p3-morley", "p2-morley"] = "p3-morley"
     maxiter: int = Field(200, ge=1)
     symmetry: Literal["none", "mirror"] = "none"

@@ -184,7 +184,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         if mesh is None or level != fs.mesh_size:
             lmesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, level,
                                rim_len, core_size(scene, level), half=mirror,
-                               push_radius=scene.push_radius())
+                               push_radius=scene.push_radius(),
+                               core_grading=fs.core_grading)
         else:
             lmesh = mesh
         k_rim = 0.0

@@ -106,6 +106,7 @@ def sheet_mesh(
     refine_width: float | None = None,
     half: bool = False,
     push_radius: float = 0.0,
+    core_grading: float | None = None,
 ) -> SheetMesh:
     """Mesh a disk of radius ``size`` or a hexagon of side ``size`` with gmsh.
 
@@ -131,6 +132,11 @@ def sheet_mesh(
     push_radius : float
         Radius of the centre push disk (:class:`fem.plate.PlateModel`), embedded
         as a circle of mesh edges so that the punch's edge is exact (0: a point).
+    core_grading : float, optional
+        Slope alpha of the element size away from the push: size = core_size +
+        alpha * distance, up to mesh_size (None: grow to mesh_size over
+        ``refine_width``). A d-cone's curvature falls off as 1 / r, so a fixed
+        alpha resolves it alike at every radius whatever the bulk size.
 
     Returns
     -------
@@ -140,6 +146,8 @@ def sheet_mesh(
         raise ValueError(f"sheet.shape must be 'disk' or 'hexagon', got {shape!r}")
     if not mesh_size > 0:
         raise ValueError(f"fem.mesh_size must be positive, got {mesh_size!r}")
+    if core_grading is not None and not core_grading > 0:
+        raise ValueError(f"fem.core_grading must be positive, got {core_grading!r}")
     if not 0 <= push_radius < (size if rim_radius is None else rim_radius):
         raise ValueError(f"push.radius = {push_radius!r} must be >= 0 and inside the "
                          f"{'sheet' if rim_radius is None else 'rim'}")
@@ -195,7 +203,7 @@ def sheet_mesh(
         push_curves = curves_on_circle(push_radius or None)
         field = gmsh.model.mesh.field
 
-        def refine_near(key, tags, size_min):
+        def refine_near(key, tags, size_min, width=width):
             # element size size_min on the entities, growing to mesh_size over `width`
             dist = field.add("Distance")
             field.setNumbers(dist, key, tags)
@@ -211,8 +219,10 @@ def sheet_mesh(
                       if np.hypot(*np.asarray(gmsh.model.getValue(0, t, []))[:2]) < 1e-12]
         # the core size at the push circle when there is one (the punch's edge
         # is where the deflection's curvature concentrates), else at the centre
-        fields = [refine_near("CurvesList", push_curves, core_size) if push_curves
-                  else refine_near("PointsList", centre_pts, core_size)]
+        core_width = width if core_grading is None else \
+            max(mesh_size - core_size, 0.0) / core_grading
+        fields = [refine_near("CurvesList", push_curves, core_size, core_width) if push_curves
+                  else refine_near("PointsList", centre_pts, core_size, core_width)]
         if rim_curves:
             fields.append(refine_near("CurvesList", rim_curves, rim_size))
         f_min = gmsh.model.mesh.field.add("Min")

@@ -125,3 +125,21 @@ def test_punch_energy_converges_where_the_point_push_does_not():
         assert state[1].success, state[1].message
         point.append(state[1].energy["stretch"] + state[1].energy["bend"])
     assert np.all(np.diff(point) > 0) and point[-1] > 1.2 * point[0], point
+
+
+def test_core_grading_sizes_grow_linearly_from_the_push():
+    # fem.core_grading: element size = core + alpha * distance from the push circle
+    mesh = sheet_mesh("disk", 10.0, None, 2.0, core_size=0.05, push_radius=0.1,
+                      core_grading=0.1)
+    p, t = mesh.points, mesh.triangles
+    edges = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
+    length = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
+    mid = np.hypot(*(0.5 * (p[edges[:, 0]] + p[edges[:, 1]])).T)
+    for r in (1.0, 3.0, 6.0):
+        near = np.abs(mid - r) < 0.1 * r
+        expected = 0.05 + 0.1 * (r - 0.1)
+        assert np.median(length[near]) == pytest.approx(expected, rel=0.35)
+    coarse = sheet_mesh("disk", 10.0, None, 2.0, core_size=0.05, push_radius=0.1)
+    assert len(t) > 2 * len(coarse.triangles)
+    with pytest.raises(ValueError, match=r"fem.core_grading must be positive, got 0.0"):
+        sheet_mesh("disk", 10.0, None, 2.0, core_grading=0.0)
