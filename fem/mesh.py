@@ -177,7 +177,8 @@ def sheet_mesh(
             surf = cut[0][1]
         centre = occ.addPoint(0, 0, 0)
         tools = [(0, centre)]
-        for radius in (rim_radius, push_radius or None):
+        push = push_radius if push_radius > 0 else None
+        for radius in (rim_radius, push):
             if radius is not None:
                 circle = occ.addCircle(0, 0, 0, radius, angle1=0.0, angle2=np.pi) if half \
                     else occ.addCircle(0, 0, 0, radius)
@@ -200,7 +201,7 @@ def sheet_mesh(
             return tags
 
         rim_curves = curves_on_circle(rim_radius)
-        push_curves = curves_on_circle(push_radius or None)
+        push_curves = curves_on_circle(push)
         field = gmsh.model.mesh.field
 
         def refine_near(key, tags, size_min, width=width):

@@ -150,9 +150,12 @@ class FvKPlate:
         self.push_slopes = np.asarray(self.basis.get_dofs(np.flatnonzero(edges_in))
                                       .facet.get("u_n^2", np.zeros(0, dtype=np.int64)),
                                       dtype=np.int64).ravel()
+        # force mode: the push as a load vector, F at the centre's vertex value
+        # (Morley's vertex dof is the point value) or spread over the disk
         self._push_load = None
-        if model.force and mesh.push_radius > 0:
-            self._push_load = self._pad_load(mesh.push_radius, model.force)
+        if model.force:
+            self._push_load = self._pad_load(inside, model.force) if mesh.push_radius > 0 \
+                else np.bincount([self.centre_w], [model.force], minlength=self.N)
         self.rim_basis = None
         if model.rim_radius is not None and len(mesh.rim_edges) and model.rim_stiffness > 0:
             self.rim_basis = FacetBasis(m, ElementVector(Lag()) * ElementTriMorley(),
@@ -168,18 +171,18 @@ class FvKPlate:
         self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
                                  model.kappa_g, model.pressure, mask)
 
-    def _pad_load(self, rho: float, force: float) -> np.ndarray:
-        """Load vector (N,) of a uniform pressure of resultant F on the disk r <= rho."""
+    def _pad_load(self, inside: np.ndarray, force: float) -> np.ndarray:
+        """Load vector (N,) of a uniform pressure of resultant F on the push disk.
+
+        ``inside`` (vertices,) marks the disk's vertices; its triangles are those
+        with all three inside (the polygon the embedded circle bounds), and the
+        pressure is F over their area, so that the resultant is F exactly.
+        """
         from skfem import Basis, LinearForm
 
-        m = self.skmesh
-        centroid = m.p[:, m.t].mean(axis=1)
-        cells = np.flatnonzero(np.hypot(*centroid) < rho)
-        # over the polygon the embedded circle bounds, so that the load is F exactly
-        a, b, c = (m.p[:, m.t[i, cells]] for i in range(3))
-        area = 0.5 * np.abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
-        q = force / float(area.sum())
-        sub = Basis(m, self.basis.elem, intorder=self.intorder, elements=cells)
+        cells = np.flatnonzero(inside[self.skmesh.t].all(axis=0))
+        sub = Basis(self.skmesh, self.basis.elem, intorder=self.intorder, elements=cells)
+        q = force / float(sub.dx.sum())
 
         @LinearForm
         def pad(v, z, _):
@@ -296,10 +299,7 @@ class FvKPlate:
         out["rim"] = float(f["rim_energy"].assemble(self.rim_basis,
                                                     prev=self.rim_basis.interpolate(x))) \
             if self.rim_basis is not None else 0.0
-        if self._push_load is not None:
-            out["push"] = -float(self._push_load @ x)
-        else:
-            out["push"] = -self.model.force * x[self.centre_w] if self.model.force else 0.0
+        out["push"] = -float(self._push_load @ x) if self._push_load is not None else 0.0
         return out
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
@@ -309,8 +309,6 @@ class FvKPlate:
             g = g + f["rim_residual"].assemble(self.rim_basis, prev=self.rim_basis.interpolate(x))
         if self._push_load is not None:
             g = g - self._push_load
-        elif self.model.force:
-            g[self.centre_w] -= self.model.force
         return g
 
     def hessian(self, x: np.ndarray) -> sp.csr_matrix:
