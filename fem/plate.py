@@ -85,6 +85,17 @@ class PlateModel:
         return -(1.0 - self.poisson) * self.bending if self.gaussian is None else self.gaussian
 
 
+# fem.element -> (in-plane Lagrange degree, deflection element, quadrature order).
+# The order is exact for the energy with Morley (4 with P2, 6 with P3); with
+# Argyris (P5 w) the bending is exact from 6 and the membrane's (grad w)^4 would
+# need 16 -- 8 is the measured compromise (docs/models.md).
+ELEMENTS = {
+    "p3-morley": (3, "morley", 6),
+    "p2-morley": (2, "morley", 4),
+    "p3-argyris": (3, "argyris", 8),
+}
+
+
 def _cof(k):
     """Cofactor of a 2x2 tensor field (2, 2, ...): d det(k) / dk."""
     return np.array([[k[1, 1], -k[1, 0]], [-k[0, 1], k[0, 0]]])
@@ -117,13 +128,20 @@ class FvKPlate:
             MeshTri,
         )
 
-        lagrange = {"p2-morley": ElementTriP2, "p3-morley": ElementTriP3}
-        if model.element not in lagrange:
-            raise ValueError(f"fem.element must be one of {sorted(lagrange)}, got "
+        if model.element not in ELEMENTS:
+            raise ValueError(f"fem.element must be one of {sorted(ELEMENTS)}, got "
                              f"{model.element!r}")
-        Lag = lagrange[model.element]
-        if intorder is None:  # exact for the FvK energy: 4 with P2, 6 with P3
-            intorder = 4 if model.element == "p2-morley" else 6
+        lag_degree, plate_element, default_order = ELEMENTS[model.element]
+        Lag = {2: ElementTriP2, 3: ElementTriP3}[lag_degree]
+        from fem.argyris import ArgyrisElement
+
+        Plate = {"morley": ElementTriMorley, "argyris": ArgyrisElement}[plate_element]
+        self.conforming = plate_element == "argyris"
+        if self.conforming and model.edge_bending != "free":
+            raise ValueError(f"fem.element {model.element!r} supports edge.bending 'free' "
+                             f"only, got {model.edge_bending!r}")
+        if intorder is None:
+            intorder = default_order
 
         self.mesh = mesh
         self.model = model
@@ -131,8 +149,8 @@ class FvKPlate:
                     np.asarray(mesh.triangles, dtype=np.int64).T.copy())
         self.skmesh = m
         self._facet_index = None
-        # a fresh element per mesh: Morley caches its basis on the instance
-        elem = ElementVector(Lag()) * ElementTriMorley()
+        # a fresh element per mesh: Morley and Argyris cache their bases on the instance
+        elem = ElementVector(Lag()) * Plate()
         self.intorder = intorder
         self.basis = Basis(m, elem, intorder=intorder)
         self.N = self.basis.N
@@ -142,14 +160,18 @@ class FvKPlate:
         self.centre = int(mesh.centre)
         self.centre_w = int(self.w_nodal[self.centre])
         # the push: the centre's w dof, or every w dof of the push disk (vertex
-        # values, and the normal slopes at the midpoints of edges in the disk)
+        # values; the derivatives there, Argyris's slopes and curvatures; the
+        # normal slopes at the midpoints of edges in the disk)
         inside = np.zeros(len(mesh.points), dtype=bool)
         inside[mesh.push_vertices()] = True
         self.push_w = np.asarray(self.w_nodal[inside], dtype=np.int64)
         edges_in = inside[m.facets].all(axis=0)
-        self.push_slopes = np.asarray(self.basis.get_dofs(np.flatnonzero(edges_in))
-                                      .facet.get("u_n^2", np.zeros(0, dtype=np.int64)),
-                                      dtype=np.int64).ravel()
+        w_derivs = np.asarray(self.basis.nodal_dofs[3:], dtype=np.int64)  # (0 or 5, V)
+        self.push_slopes = np.concatenate([
+            w_derivs[:, inside].ravel() if mesh.push_radius > 0 else np.zeros(0, np.int64),
+            np.asarray(self.basis.get_dofs(np.flatnonzero(edges_in))
+                       .facet.get("u_n^2", np.zeros(0, dtype=np.int64)),
+                       dtype=np.int64).ravel()])
         # force mode: the push as a load vector, F at the centre's vertex value
         # (Morley's vertex dof is the point value) or spread over the disk
         self._push_load = None
@@ -158,7 +180,7 @@ class FvKPlate:
                 else np.bincount([self.centre_w], [model.force], minlength=self.N)
         self.rim_basis = None
         if model.rim_radius is not None and len(mesh.rim_edges) and model.rim_stiffness > 0:
-            self.rim_basis = FacetBasis(m, ElementVector(Lag()) * ElementTriMorley(),
+            self.rim_basis = FacetBasis(m, ElementVector(Lag()) * Plate(),
                                         facets=self.facets_of(mesh.rim_edges),
                                         intorder=intorder)
         self.fixed = self._fixed_dofs()
@@ -217,9 +239,12 @@ class FvKPlate:
                 f"edge.bending must be 'free', 'clamped' or 'simply_supported', got "
                 f"{md.edge_bending!r}")
         if self.mesh.is_half:
-            # mirror about y = 0: no normal displacement, no normal slope
+            # mirror about y = 0: no normal displacement, no normal slope (w even
+            # in y: with Argyris also w_y = w_xy = 0 at the line's vertices)
             sd = b.get_dofs(self.facets_of(self.mesh.symmetry_edges))
             fixed += [sd.nodal["u^2^1"], sd.facet["u^2^1"], sd.facet["u_n^2"]]
+            if self.conforming:
+                fixed += [sd.nodal["u_y^2"], sd.nodal["u_xy^2"]]
         if md.deflection is not None:
             fixed += [self.push_w, self.push_slopes]
         if md.fix_deflection:
