@@ -79,7 +79,7 @@ class Fem(_Strict):
     core_grading: float | None = Field(
         None, gt=0, description="slope of the element size away from the push (None: "
         "grow to mesh_size over a quarter of the sheet)")
-    element: Literal["p3-morley", "p2-morley", "p3-argyris"] = "p3-morley"
+    element: Literal["p3-morley", "p2-morley", "p3-argyris", "p4-argyris"] = "p3-morley"
     maxiter: int = Field(200, ge=1)
     symmetry: Literal["none", "mirror"] = "none"
     continuation: list[float] = Field(

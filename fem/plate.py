@@ -93,6 +93,7 @@ ELEMENTS = {
     "p3-morley": (3, "morley", 6),
     "p2-morley": (2, "morley", 4),
     "p3-argyris": (3, "argyris", 8),
+    "p4-argyris": (4, "argyris", 8),
 }
 
 
@@ -123,6 +124,7 @@ class FvKPlate:
             ElementTriMorley,
             ElementTriP2,
             ElementTriP3,
+            ElementTriP4,
             ElementVector,
             FacetBasis,
             MeshTri,
@@ -132,7 +134,7 @@ class FvKPlate:
             raise ValueError(f"fem.element must be one of {sorted(ELEMENTS)}, got "
                              f"{model.element!r}")
         lag_degree, plate_element, default_order = ELEMENTS[model.element]
-        Lag = {2: ElementTriP2, 3: ElementTriP3}[lag_degree]
+        Lag = {2: ElementTriP2, 3: ElementTriP3, 4: ElementTriP4}[lag_degree]
         from fem.argyris import ArgyrisElement
 
         Plate = {"morley": ElementTriMorley, "argyris": ArgyrisElement}[plate_element]
@@ -437,6 +439,27 @@ class FvKPlate:
         return x[self.u_nodal].T
 
 
+def default_gtol(plate: FvKPlate, x: np.ndarray) -> float:
+    r"""Newton's stopping force for the plate from state ``x``.
+
+    1e-10 of the loads or of the start's out-of-balance force, but never below
+    1000 times the round-off floor of the gradient, eps ||\,|H|\,|x|\,||_inf
+    (the size of the internal-force terms that cancel at equilibrium). Without
+    the floor a start that is already nearly in balance (a continuation level
+    carried over from the previous one) asks for a force below what the
+    arithmetic can resolve: measured, Argyris on the small d-cone (floor
+    2.7e-12, asked 1e-14) took 200 line-search steps of zero length.
+    """
+    model, mesh = plate.model, plate.mesh
+    y = x[plate.free]
+    g = plate.objective(x)(y, 1)[1]
+    scale = max(abs(model.force or 0.0),
+                abs(model.pressure) * np.ptp(mesh.points[:, 0]) ** 2,
+                float(np.max(np.abs(g), initial=0.0)), 1e-300)
+    floor = float(np.max(abs(plate.hessian(x)) @ np.abs(y), initial=0.0)) * np.finfo(float).eps
+    return max(1e-10 * scale, 1e3 * floor)
+
+
 def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=100,
                 callback=None, eig_check=False, backend="auto", plate=None):
     """Minimise the plate energy from ``x0`` (default: flat, centre at its deflection).
@@ -457,11 +480,7 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     x = plate.initial() if x0 is None else plate.hold_push(x0)
     fun = plate.objective(x)
     if gtol is None:
-        # relative to the loads and to the start's out-of-balance force
-        scale = max(abs(model.force or 0.0),
-                    abs(model.pressure) * np.ptp(mesh.points[:, 0]) ** 2,
-                    float(np.max(np.abs(fun(x[plate.free], 1)[1]), initial=0.0)), 1e-300)
-        gtol = 1e-10 * scale
+        gtol = default_gtol(plate, x)
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,
                           max_chord=0)
