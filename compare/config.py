@@ -79,7 +79,8 @@ class Fem(_Strict):
     core_grading: float | None = Field(
         None, gt=0, description="slope of the element size away from the push (None: "
         "grow to mesh_size over a quarter of the sheet)")
-    element: Literal["p3-morley", "p2-morley", "p3-argyris", "p4-argyris"] = "p3-morley"
+    element: Literal["auto", "p3-morley", "p2-morley", "p3-argyris", "p4-argyris"] = Field(
+        "auto", description="auto: p3-argyris with a free edge, else p3-morley")
     maxiter: int = Field(200, ge=1)
     symmetry: Literal["none", "mirror"] = "none"
     continuation: list[float] = Field(
@@ -179,6 +180,17 @@ class Scene(_Strict):
         dcone = self.rim.enabled and self.push.deflection is not None
         return float(self.sheet.thickness) if dcone else 0.0
 
+    def plate_element(self) -> str:
+        """``fem.element`` with ``auto`` resolved: the conforming P3 x Argyris
+        plate where the edge is free (the d-cone; its energy converges from
+        above, Morley's does not converge at the push: docs/models.md), the
+        Morley plate where the edge is supported (Argyris supports free edges
+        only)."""
+        el = self.fem.element
+        if el != "auto":
+            return el
+        return "p3-argyris" if self.edge.bending == "free" else "p3-morley"
+
     def start_half_width(self) -> float:
         """``start.half_width`` with ``auto`` resolved for the scene's model (rad)."""
         hw = self.start.half_width
@@ -221,6 +233,9 @@ class Scene(_Strict):
         if not rho < inside / 4:
             raise ValueError(f"push.radius = {rho!r} must be below a quarter of the "
                              f"{'rim radius' if self.rim.enabled else 'sheet'} ({inside / 4:.4g})")
+        if self.plate_element().endswith("argyris") and self.edge.bending != "free":
+            raise ValueError(f"fem.element = {self.fem.element!r} needs edge.bending = 'free' "
+                             f"(Argyris is set up for free edges), got {self.edge.bending!r}")
         d = self.push.deflection
         if d is not None and not 0 < d <= 0.25 and self.rim.enabled:
             raise ValueError(f"push.deflection = {d!r} is outside (0, 0.25]")

@@ -197,7 +197,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
             **mat, edge_bending=scene.edge.bending, edge_inplane=scene.edge.inplane,
             pressure=scene.load.pressure, force=scene.push.force,
             deflection=None if eps is None else (eps * R if R is not None else eps),
-            rim_radius=R, rim_height=0.0, rim_stiffness=k_rim, element=fs.element)
+            rim_radius=R, rim_height=0.0, rim_stiffness=k_rim,
+            element=scene.plate_element())
         new = FvKPlate(lmesh, model)
         starts = []  # the first level's d-cone starts, when more than one
         widths = [None]
@@ -303,7 +304,8 @@ def run_fem(scene: Scene, callback=None, mesh=None):
         symmetry=fs.symmetry,
         hessian_lowest_eigenvalues=res.lowest_eigenvalues,
         parameters=dict(**mat, h=scene.sheet.thickness, R=R, size=scene.sheet.size,
-                        shape=scene.sheet.shape, mesh_size=fs.mesh_size, element=fs.element,
+                        shape=scene.sheet.shape, mesh_size=fs.mesh_size,
+                        element=scene.plate_element(),
                         rim_stiffness=k_rim, edge_bending=scene.edge.bending,
                         edge_inplane=scene.edge.inplane, pressure=scene.load.pressure,
                         F=scene.push.force, epsilon=eps, dofs=int(plate.N),
