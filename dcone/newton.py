@@ -36,6 +36,11 @@ STATUS_MESSAGES = {
 }
 
 
+# relative resolution of an energy summed over many element terms: below it the
+# Newton line search compares gradients, not energies (see the line search)
+RESOLUTION = 1e-8
+
+
 def newton_minimize(
     fun: Callable,
     x0: np.ndarray,
@@ -219,8 +224,16 @@ def newton_minimize(
                     if ft <= f + 1e-4 * alpha * slope + slack:
                         accepted = True
                         break
-                    # near a minimum f is at round-off: accept a gradient decrease
-                    if alpha == 1.0 and np.max(np.abs(gt)) < 0.5 * gnorm and ft <= f + slack:
+                    # near a minimum f is at round-off: accept a gradient decrease.
+                    # Where the model's decrease -g.p is below 1e-8 |f| the energy
+                    # cannot resolve the step (a sum over ~1e5 quadrature terms:
+                    # measured 1.6e-9 |f| of scatter on an Argyris d-cone, whose
+                    # full Newton step then cut ||g|| 6.6e-8 -> 2.8e-11 "uphill" by
+                    # 1.7e-12): then the gradient decides, within that resolution
+                    unresolved = -slope <= RESOLUTION * abs(f)
+                    allowance = max(slack, RESOLUTION * abs(f)) if unresolved else slack
+                    if alpha == 1.0 and np.max(np.abs(gt)) < 0.5 * gnorm and \
+                            ft <= f + allowance:
                         accepted = True
                         break
                 alpha *= 0.5

@@ -148,3 +148,34 @@ def test_chord_secant_pairs_satisfy_the_secant_equation():
     assert np.allclose(Hu, r, rtol=1e-12, atol=1e-14)
     # a pair of non-positive curvature is not kept
     assert not pairs.push(s_last, -y_last) and len(pairs) == 3
+
+
+def _kinked(jump):
+    """f = 1 + |x|^2 / 2 with a step of ``jump`` in the energy within |x| < 1e-5 of
+    the minimum (an energy the arithmetic resolves no better, like a contact set
+    changing by one quadrature point), gradient x exact."""
+
+    def fun(x, order=1):
+        f = 1.0 + 0.5 * float(x @ x) + (jump if np.abs(x).max() < 1e-5 else 0.0)
+        if order < 2:
+            return f, x.copy()
+        return f, x.copy(), sp.identity(len(x), format="csr")
+
+    return fun
+
+
+def test_a_step_the_energy_cannot_resolve_is_taken_on_the_gradient():
+    # the full step to 0 predicts a decrease of 2.7e-9 (below 1e-8 |f|) and
+    # meets a rise of 2e-9: the gradient (3e-5 -> 0) decides
+    res = newton_minimize(_kinked(2e-9), np.full(3, 3e-5), gtol=1e-12, max_chord=0)
+    assert res.success, res.message
+    assert res.gradient_norm == 0.0 and res.nit == 1
+
+
+def test_a_resolvable_rise_is_still_refused():
+    # a rise of 1e-7 |f| is above the energy's resolution: the iterates creep
+    # up to the kink's edge (|x| = 1e-5) by backtracked steps and stop there, said so
+    res = newton_minimize(_kinked(1e-7), np.full(3, 3e-5), gtol=1e-12, max_chord=0)
+    assert not res.success and res.status == 3
+    assert res.message == "line search cannot descend at iteration 28"
+    assert res.gradient_norm == pytest.approx(1e-5, rel=1e-6)
