@@ -12,6 +12,7 @@ order and floor (the difference to the limit from the three before), where the
 differences are monotone.
 
     python benchmarks/bench_fem.py --out benchmarks/results [--sizes 6 4 3 2 1.5]
+        [--set fem.element=p3-morley --set fem.core_grading=0.1]
 
 Writes ``OUT/fem.json``.
 """
@@ -79,6 +80,8 @@ def main():
     ap.add_argument("--sizes", type=float, nargs="+", default=[6.0, 4.0, 3.0, 2.0, 1.5])
     ap.add_argument("--preset", default="paper")
     ap.add_argument("--symmetry", default="mirror", choices=["mirror", "none"])
+    ap.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="KEY=VALUE", help="scene overrides, e.g. fem.element=p3-morley")
     args = ap.parse_args()
     from compare.config import load_scene
     from compare.output import provenance
@@ -90,7 +93,7 @@ def main():
         cont = ",".join(str(s) for s in sizes[:i])
         scene = load_scene(preset=args.preset, model="fem", overrides=[
             f"fem.mesh_size={size}", f"fem.symmetry={args.symmetry}",
-            f"fem.continuation=[{cont}]"])
+            f"fem.continuation=[{cont}]", *args.overrides])
         t0 = time.perf_counter()
         try:
             result, _ = run_scene(scene)
@@ -119,7 +122,8 @@ def main():
     limits = richardson_limits(ok) if len(ok) >= 3 else {}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "fem.json").write_text(json.dumps(dict(
-        scene=args.preset, symmetry=args.symmetry, runs=runs, richardson=limits,
+        scene=args.preset, symmetry=args.symmetry, overrides=args.overrides,
+        element=scene.plate_element(), runs=runs, richardson=limits,
         provenance=provenance()),
         indent=2) + "\n")
 

@@ -4,31 +4,32 @@ The FEM plate is the lattice-equivalent one with the lattice's Gaussian modulus
 (kappa_G = -4 kappa / 3), mirror half sheet, started from its own lifted
 half-width (0.7 rad), pushed by its default punch of radius h = 0.1 a (the
 lattice pushes one vertex; docs/models.md, "The push"). Measured differences
-(FEM - lattice) / |lattice| at FEM mesh size 2 a, with the punch and (session
-5) with a held point:
+(FEM - lattice) / |lattice| at FEM mesh size 2 a: with the default (session 7)
+conforming Argyris plate, whose numbers are mesh-converged here (the slow test
+below), and with the Morley plate of sessions 5-6 (punch; held point):
 
-                          punch    point
-    push force            +3.0 %   -6.8 %
-    slope along OP        +2.9 %   +3.5 %
-    aperture              -14 %    -11 %
-    sector band int|K|    -0.1 %   -10.4 %
-    sector band int K     -128 %   -91 %    (|int K| / int|K| ~ 0.1: a cancellation)
-    K_rim / K0            -54 %    -21 %    (not mesh-converged: the rim contact line;
-                                             point at meshes 1 / 0.7: +26 / +31 %)
-    stretch + bend        -4.4 %   -5.3 %
+                          Argyris  Morley punch  Morley point
+    push force            +11.4 %  +3.0 %        -6.8 %
+    slope along OP        +2.9 %   +2.9 %        +3.5 %
+    aperture              -15 %    -14 %         -11 %
+    sector band int|K|    +10.7 %  -0.1 %        -10.4 %
+    sector band int K     -28 %    -128 %        -91 %    (|int K| / int|K| ~ 0.1)
+    K_rim / K0            -20 %    -54 %         -21 %
+    stretch + bend        +5.5 %   -4.4 %        -5.3 %
 
-The tolerances below are these, rounded up. (From the lattice's start
-half-width, 1.0 rad, the plate stopped in a minimum 2.5 % higher in energy
-whose push force was closer to the lattice's, -3.5 / -3.6 / -2.8 %; the lower
-minimum is the plate's answer.) What remains at the finest mesh is
-the model difference, not FEM error: the lattice's 1 a rim stand-off and soft
+Morley's closer agreement in force and int|K| was its own error: its d-cone
+energy and force sit below the continuum's and rise with refinement
+(docs/benchmarks.md, "The conforming plate"); what the converged plate leaves
+is the lattice at R/a = 13 against the continuum, the model difference.
+The tolerances below are the Argyris column, rounded up. What remains is the
+model difference, not FEM error: the lattice's 1 a rim stand-off and soft
 rim potential against the plate's penalty contact on the rim circle (the
 aperture), a · curvature ~ 0.1 in the core, and the lattice at R/a = 13 itself.
 With the continuum modulus kappa_G = -(1 - nu) kappa the free edge changes
 sign of curvature (the edge condition M_nn = 0 gives kappa_nn = -(1 + kappa_G/D)
 kappa_tt, so K_edge = -(1 + kappa_G / D) kappa_tt^2: negative for -(2/3) D,
 positive for the lattice's -(4/3) D) and the sector band's int|K| moves away
-from the lattice: +15 % / +21 % / +23 %.
+from the lattice: +36 % (Argyris, mesh 2).
 """
 
 import json
@@ -77,14 +78,14 @@ def test_models_agree_on_the_small_scene(small_comparison):
     m = cmp["measures"]
     assert m["lifted_regions"]["lattice"] == m["lifted_regions"]["fem"] == 1
     assert abs(m["epsilon"]["rel_diff"]) < 1e-3
-    assert abs(m["push_force"]["rel_diff"]) < 0.05
+    assert abs(m["push_force"]["rel_diff"]) < 0.14
     assert abs(m["profile_slope_OP"]["rel_diff"]) < 0.05
     assert abs(m["aperture_deg"]["rel_diff"]) < 0.18
-    assert abs(m["curvature.sector_band.int_abs_K"]["rel_diff"]) < 0.05
-    assert abs(m["curvature.K_rim_over_K0"]["rel_diff"]) < 0.65
+    assert abs(m["curvature.sector_band.int_abs_K"]["rel_diff"]) < 0.14
+    assert abs(m["curvature.K_rim_over_K0"]["rel_diff"]) < 0.3
     assert m["curvature.K_rim_over_K0"]["fem"] < 0  # negative at the rim in both
     el = {k: m["energy.stretch"][k] + m["energy.bend"][k] for k in ("lattice", "fem")}
-    assert el["fem"] == pytest.approx(el["lattice"], rel=0.06)
+    assert el["fem"] == pytest.approx(el["lattice"], rel=0.08)
 
 
 def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
@@ -97,8 +98,9 @@ def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
     # and the sector band's int |K| leaves the lattice's
     d_matched = cmp["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
     d_other = mis["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
-    # measured -0.001 and +0.241 with the punch (-0.104 and +0.150 with a held point)
-    assert abs(d_matched) < 0.05 and d_other > 0.13
+    # measured +0.107 and +0.360 (Argyris); -0.001 and +0.241 with Morley and the
+    # punch, -0.104 and +0.150 with a held point
+    assert abs(d_matched) < 0.14 and d_other > 0.25
     assert d_other - d_matched > 0.2
 
 
