@@ -246,7 +246,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
 
 
 def run_fem(scene: Scene, callback=None, mesh=None):
-    """Solve the scene on the FvK plate (gmsh mesh, P3/P2 x Morley).
+    """Solve the scene on the FvK plate (gmsh mesh, :meth:`Scene.plate_element`).
 
     Returns the result contract and the deformed P1 surface (x + u, y + v, w) at
     the mesh vertices. ``mesh`` replaces the scene's gmsh mesh (tests).
@@ -333,7 +333,7 @@ def run_fem(scene: Scene, callback=None, mesh=None):
         result["curvature_continuum"] = continuum_region_integrals(
             curv["slope"], R, meas["buckled_axis_deg"] or 0.0, outline, ref, tri, abs_K)
     cnt = np.bincount(tri.ravel(), minlength=len(ref))
-    # K = det grad g of the recovered slope (smooth), and Morley's raw det grad grad w
+    # K = det grad g of the recovered slope (smooth), and the element's raw det grad grad w
     point_data["K_hessian"] = K_vertex
     point_data["K_morley"] = np.bincount(tri.ravel(), np.repeat(K_morley, 3),
                                          minlength=len(ref)) / np.maximum(cnt, 1)
@@ -369,7 +369,7 @@ def _fem_developable_start(plate, scene, fold_angle=None, half_width=None):
 
 
 def _element_hessian_K(plate, x):
-    """det(grad grad w) of the Morley field per triangle (mean over quadrature points)."""
+    """det(grad grad w) of the deflection field per triangle (mean over quadrature points)."""
     bw = plate.basis.split_bases()[1]
     iw = plate.basis.split_indices()[1]
     hess = bw.interpolate(x[iw]).hess  # (2, 2, E, Q)

@@ -16,12 +16,13 @@ from dcone.assembly import BlockAssembler
 
 
 class FvKAssembler:
-    """Energy, gradient and Hessian of the FvK plate for a P2 x Morley basis.
+    """Energy, gradient and Hessian of the FvK plate for a vector Lagrange x plate basis.
 
     Parameters
     ----------
     basis : skfem CellBasis
-        ``ElementVector(ElementTriP2()) * ElementTriMorley()``.
+        ``ElementVector(ElementTriP3()) * ElementTriMorley()`` or ``* ArgyrisElement()``
+        (any vector Lagrange u times a scalar w element with value, grad and hess).
     young_2d, poisson, bending, gaussian : float
         Y h, nu, D and kappa_G.
     pressure : float

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 
 
 def recovered_slope(plate, x: np.ndarray):
-    """L2 projection of the Morley slope grad w onto continuous P2 vectors.
+    """L2 projection of the slope grad w (Morley's: discontinuous) onto continuous P2 vectors.
 
     Parameters
     ----------

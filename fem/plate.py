@@ -1,7 +1,8 @@
 r"""Föppl–von Kármán plate in displacement form, solved by Newton's method.
 
-Unknowns: in-plane displacement u (vector P2 Lagrange) and deflection w
-(Morley), one mixed scikit-fem space. Energy per reference area
+Unknowns: in-plane displacement u (vector P2/P3/P4 Lagrange) and deflection w
+(Argyris, conforming C1, or Morley, non-conforming), one mixed scikit-fem
+space. Energy per reference area
 
 .. math::
     W = \tfrac12 N:\varepsilon + \tfrac{D}{2}(\operatorname{tr}\kappa)^2
@@ -57,9 +58,11 @@ class PlateModel:
     rim_height : float
     rim_stiffness : float
         Penalty stiffness per unit length of rim.
-    element : {"p3-morley", "p2-morley"}
-        In-plane Lagrange degree with Morley for w. P3 is free of membrane
-        locking for inextensible modes (P2 locks: tests/test_fem_plate.py).
+    element : {"p3-morley", "p2-morley", "p3-argyris", "p4-argyris"}
+        In-plane Lagrange degree and the w element (:data:`ELEMENTS`). With
+        Morley, P3 is free of membrane locking for inextensible modes (P2
+        locks: tests/test_fem_plate.py). Argyris (conforming: its energy bounds
+        the continuum's from above) accepts free edges only.
     fix_deflection : bool
         Hold every w dof at its start value (in-plane problem only; for tests).
     """
@@ -115,7 +118,7 @@ class FvKPlate:
     mesh : SheetMesh
     model : PlateModel
     intorder : int, optional
-        Quadrature order; default exact for the energy (4 for P2/Morley, 6 for P3).
+        Quadrature order; default from :data:`ELEMENTS`.
     """
 
     def __init__(self, mesh: SheetMesh, model: PlateModel, intorder: int | None = None):
@@ -175,7 +178,7 @@ class FvKPlate:
                        .facet.get("u_n^2", np.zeros(0, dtype=np.int64)),
                        dtype=np.int64).ravel()])
         # force mode: the push as a load vector, F at the centre's vertex value
-        # (Morley's vertex dof is the point value) or spread over the disk
+        # (the vertex value dof is the point value in both elements) or spread over the disk
         self._push_load = None
         if model.force:
             self._push_load = self._pad_load(inside, model.force) if mesh.push_radius > 0 \

@@ -81,7 +81,7 @@ def field_at(basis, dofs: np.ndarray, mirror: bool = False, finder=None):
 def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:
     """A plate state carried onto another mesh of the same sheet (L2 projections).
 
-    u (vector Lagrange) and w (Morley) of ``plate_from`` are evaluated at the
+    u (vector Lagrange) and w (Morley or Argyris) of ``plate_from`` are evaluated at the
     quadrature points of ``plate_to`` and projected onto its spaces; the
     prescribed centre deflection of ``plate_to`` is set exactly. Used for mesh
     continuation: a coarse solve, then Newton from its transfer.
