@@ -105,22 +105,24 @@ def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
 
 
 @pytest.mark.slow
-def test_agreement_on_finer_fem_meshes(tmp_path):
+def test_plate_side_is_mesh_converged(tmp_path):
     # FEM meshes 2 / 1 / 0.7 a, each continued from the coarser ones, lattice kappa_G.
-    # With the held point (session 5) the sector band's differences shrank with the
-    # mesh (int|K| -10.4 / -7.1 / -5.5 %). With the punch (session 6) int|K| starts
-    # at the lattice's and the plate's per-triangle |K| grows with refinement:
-    # measured +0.1 / +4.6 / +6.9 %; the signed int K, a cancellation, -128 % at
-    # mesh 2 and -36.5 % at 0.7; the push force +3.0 % at 2 and +3.4 % at 0.7
-    diffs = []
+    # Argyris (session 7): what the comparison reports at mesh 2 is the converged
+    # plate's; measured push force 4.4376 / 4.4169 / 4.4161e-3 k a, sector int|K|
+    # 1.0011 / 1.0203 / 1.0155e-2, so the lattice-plate differences stay at
+    # +11.4 / +10.9 / +10.9 % (force) and +10.7 / +12.9 / +12.3 % (int|K|): the model
+    # difference. (Morley, session 6: int|K| +0.1 / +4.6 / +6.9 %, moving with the
+    # mesh; with a held point -10.4 / -7.1 / -5.5 %.)
+    fem, diffs = [], []
     for size, cont in ((2.0, "[]"), (1.0, "[2.0]"), (0.7, "[2.0, 1.0]")):
         cmp = _compare(tmp_path / f"m{size}", "--set", f"fem.mesh_size={size}", "--set",
                        f"fem.continuation={cont}", "--set",
                        "material.gaussian_modulus=lattice")
         m = cmp["measures"]
-        diffs.append({k: abs(m[k]["rel_diff"]) for k in (
-            "push_force", "curvature.sector_band.int_abs_K", "curvature.sector_band.int_K")})
-    assert all(d["push_force"] < 0.05 for d in diffs), diffs
-    assert diffs[2]["curvature.sector_band.int_abs_K"] < 0.09
-    assert diffs[2]["curvature.sector_band.int_K"] < 0.45
-    assert diffs[2]["curvature.sector_band.int_K"] < 0.5 * diffs[0]["curvature.sector_band.int_K"]
+        keys = ("push_force", "curvature.sector_band.int_abs_K")
+        fem.append({k: m[k]["fem"] for k in keys})
+        diffs.append({k: m[k]["rel_diff"] for k in keys})
+    for k, tol in (("push_force", 0.01), ("curvature.sector_band.int_abs_K", 0.03)):
+        v = [f[k] for f in fem]
+        assert max(v) - min(v) < tol * abs(v[-1]), (k, v)
+    assert all(0.08 < d["push_force"] < 0.14 for d in diffs), diffs
