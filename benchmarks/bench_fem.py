@@ -14,7 +14,8 @@ differences are monotone.
     python benchmarks/bench_fem.py --out benchmarks/results [--sizes 6 4 3 2 1.5]
         [--set fem.element=p3-morley --set fem.core_grading=0.1]
 
-Writes ``OUT/fem.json``.
+Writes ``OUT/fem.json`` and ``OUT/fem.png`` (error against wall time, per
+element with ``--also`` other runs' JSON; ``--plot-only`` redraws from JSON).
 """
 
 from __future__ import annotations
@@ -82,7 +83,17 @@ def main():
     ap.add_argument("--symmetry", default="mirror", choices=["mirror", "none"])
     ap.add_argument("--set", dest="overrides", action="append", default=[],
                     metavar="KEY=VALUE", help="scene overrides, e.g. fem.element=p3-morley")
+    ap.add_argument("--also", type=Path, nargs="*", default=[],
+                    help="other fem.json files drawn beside this run in fem.png")
+    ap.add_argument("--plot-only", action="store_true",
+                    help="no runs: draw OUT/fem.png from --also (the first is the reference)")
     args = ap.parse_args()
+    from compare.bench import plot_fem_dcone
+
+    if args.plot_only:
+        args.out.mkdir(parents=True, exist_ok=True)
+        plot_fem_dcone([json.loads(f.read_text()) for f in args.also], args.out / "fem.png")
+        return
     from compare.config import load_scene
     from compare.output import provenance
     from compare.run import run_scene
@@ -121,11 +132,13 @@ def main():
             r["error_vs_finest"] = e
     limits = richardson_limits(ok) if len(ok) >= 3 else {}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "fem.json").write_text(json.dumps(dict(
-        scene=args.preset, symmetry=args.symmetry, overrides=args.overrides,
-        element=scene.plate_element(), runs=runs, richardson=limits,
-        provenance=provenance()),
-        indent=2) + "\n")
+    doc = dict(scene=args.preset, symmetry=args.symmetry, overrides=args.overrides,
+               element=scene.plate_element(), runs=runs, richardson=limits,
+               provenance=provenance())
+    (args.out / "fem.json").write_text(json.dumps(doc, indent=2) + "\n")
+    if ok:
+        plot_fem_dcone([doc, *(json.loads(f.read_text()) for f in args.also)],
+                       args.out / "fem.png")
 
 
 if __name__ == "__main__":

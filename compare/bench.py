@@ -422,3 +422,88 @@ def _plot(runs, path):
         ax.legend(title="x: not converged")
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
+
+
+FEM_DCONE_PANELS = [("energy", "energy"), ("push_force", "push force"),
+                    ("sector_band.int_K", "sector band ∫K"),
+                    ("sector_band.int_abs_K", "sector band ∫|K|"),
+                    ("rim_region.int_K", "rim region ∫K")]
+
+
+def _fem_dcone_value(run, key):
+    if key in ("energy", "push_force"):
+        return run[key]
+    region, q = key.split(".")
+    return run["bands"][region][q]
+
+
+def fem_dcone_errors(datasets):
+    """Errors of each ``bench_fem.py`` dataset against one reference per quantity.
+
+    The reference of a quantity is the Richardson limit of the first dataset
+    that has one (its floor beside it), else that dataset's finest value.
+    Energy and force errors are relative; region integrals are in units of the
+    reference dataset's finest int |K| of the region (int K is a cancellation).
+
+    Parameters
+    ----------
+    datasets : list of dict
+        ``fem.json`` contents (``runs``, ``richardson``, ``element``).
+
+    Returns
+    -------
+    dict
+        ``{key: dict(reference, floor, scale, series=[(element, wall, error), ...])}``
+    """
+    out = {}
+    for key, _ in FEM_DCONE_PANELS:
+        ref = floor = None
+        base = None
+        for d in datasets:
+            lim = d.get("richardson", {}).get(key)
+            if lim and lim.get("richardson") is not None:
+                ref, floor, base = lim["richardson"], lim.get("floor"), d
+                break
+        if base is None:
+            base = datasets[0]
+            ok = [r for r in base["runs"] if r.get("converged")]
+            ref = _fem_dcone_value(ok[-1], key)
+        fin = [r for r in base["runs"] if r.get("converged")][-1]
+        scale = abs(ref) if key in ("energy", "push_force") else \
+            abs(fin["bands"][key.split(".")[0]]["int_abs_K"])
+        series = []
+        for d in datasets:
+            ok = [r for r in d["runs"] if r.get("converged")]
+            series.append((d.get("element", "?"), [r["wall_seconds"] for r in ok],
+                           [abs(_fem_dcone_value(r, key) - ref) / scale for r in ok]))
+        out[key] = dict(reference=ref, floor=floor, scale=scale, series=series)
+    return out
+
+
+def plot_fem_dcone(datasets, path):
+    """Work-precision of the FEM d-cone: error against wall time per element."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    errs = fem_dcone_errors(datasets)
+    fig, axes = plt.subplots(1, len(FEM_DCONE_PANELS), figsize=(4 * len(FEM_DCONE_PANELS), 3.6))
+    for ax, (key, title) in zip(axes, FEM_DCONE_PANELS, strict=True):
+        e = errs[key]
+        for (element, t, err), colour in zip(e["series"], ("C0", "C1", "C2", "C3"),
+                                             strict=False):
+            keep = np.asarray(err) > 0  # the reference run itself, when it is one
+            ax.loglog(np.asarray(t)[keep], np.asarray(err)[keep], "o-", color=colour,
+                      label=element)
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())
+        if e["floor"]:
+            ax.axhline(e["floor"], color="k", ls="--", lw=0.8, label="reference floor")
+        ax.set_title(f"{title} (reference: {'Richardson' if e['floor'] else 'finest'})",
+                     fontsize=9)
+        ax.set_xlabel("wall time of the ladder (s)")
+        ax.set_ylabel("error" if key in ("energy", "push_force") else "error / ∫|K|")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

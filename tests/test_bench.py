@@ -53,3 +53,28 @@ def test_bench_quick_with_lammps(tmp_path):
     hftn = [r for r in lmp if r["method"] == "lammps-hftn"]
     # measured: 1.2e-6 force, lowest eigenvalue +2.8e-9, energy error 1.3e-4
     assert hftn[-1]["converged"] and hftn[-1]["energy_error"] < 1e-3
+
+
+def test_fem_dcone_errors_use_the_richardson_limit_where_there_is_one():
+    from compare.bench import fem_dcone_errors
+
+    def run(h, e, f, k):
+        bands = {r: dict(int_K=k, int_abs_K=10 * abs(k)) for r in
+                 ("sector_band", "core", "rim_region", "edge_region")}
+        return dict(mesh_size=h, wall_seconds=10 / h, converged=True, energy=e,
+                    push_force=f, bands=bands)
+
+    argyris = dict(element="p3-argyris",
+                   runs=[run(4, 1.1, 2.2, -1.0), run(2, 1.02, 2.1, -1.1)],
+                   richardson={"energy": dict(richardson=1.0, floor=1e-3)})
+    morley = dict(element="p3-morley", runs=[run(4, 0.8, 1.9, -0.9), run(2, 0.9, 2.0, -1.2)])
+    e = fem_dcone_errors([argyris, morley])
+    # energy: against Argyris's Richardson limit, relative, floor carried
+    assert e["energy"]["reference"] == 1.0 and e["energy"]["floor"] == 1e-3
+    name, wall, err = e["energy"]["series"][1]
+    assert (name, wall) == ("p3-morley", [2.5, 5.0]) and err == pytest.approx([0.2, 0.1])
+    # force: no limit, so Argyris's finest; bands in units of its finest int |K|
+    assert e["push_force"]["reference"] == 2.1 and e["push_force"]["floor"] is None
+    s = e["sector_band.int_K"]
+    assert s["scale"] == pytest.approx(11.0)
+    assert s["series"][0][2] == pytest.approx([0.1 / 11, 0.0])
