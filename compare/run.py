@@ -344,6 +344,7 @@ def run_fem(scene: Scene, callback=None, mesh=None):
 def _fem_developable_start(plate, scene, fold_angle=None, half_width=None):
     """The lattice's developable start, projected onto the plate's spaces."""
     from dcone.geometry import developable_cone
+    from fem.assembly import l2_project
 
     model = plate.model
     R = model.rim_radius
@@ -362,8 +363,8 @@ def _fem_developable_start(plate, scene, fold_angle=None, half_width=None):
     bu, bw = plate.basis.split_bases()
     x0 = np.zeros(plate.N)
     iu, iw = plate.basis.split_indices()
-    x0[iu] = bu.project(disp)
-    x0[iw] = bw.project(height)
+    x0[iu] = l2_project(bu, disp)
+    x0[iw] = l2_project(bw, height)
     x0[plate.centre_w] = model.deflection
     return x0
 

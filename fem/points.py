@@ -95,6 +95,8 @@ def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:
     -------
     (N_to,) array
     """
+    from fem.assembly import l2_project
+
     bu0, bw0 = plate_from.basis.split_bases()
     iu0, iw0 = plate_from.basis.split_indices()
     finder = triangle_finder(plate_from.skmesh)
@@ -112,8 +114,8 @@ def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:
     bu1, bw1 = plate_to.basis.split_bases()
     iu1, iw1 = plate_to.basis.split_indices()
     x = np.zeros(plate_to.N)
-    x[iu1] = bu1.project(sample(bu0, x_from[iu0], True))
-    x[iw1] = bw1.project(sample(bw0, x_from[iw0], False))
+    x[iu1] = l2_project(bu1, sample(bu0, x_from[iu0], True))
+    x[iw1] = l2_project(bw1, sample(bw0, x_from[iw0], False))
     if plate_to.model.deflection is not None:
         x[plate_to.centre_w] = plate_to.model.deflection
     return x

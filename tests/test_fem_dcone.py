@@ -9,7 +9,7 @@ from compare.run import run_scene
 
 @pytest.fixture(scope="module")
 def fem_paper():
-    scene = load_scene(preset="paper", model="fem", overrides=["fem.mesh_size=4.0"])
+    scene = load_scene(preset="paper", model="fem", overrides=["fem.mesh_size=6.0"])
     return run_scene(scene)
 
 
@@ -19,8 +19,8 @@ def test_fem_paper_dcone_converges_with_one_fold(fem_paper):
     assert result["lifted_regions"] == 1
     assert min(result["hessian_lowest_eigenvalues"]) > -1e-10
     assert result["epsilon"] == pytest.approx(0.095, rel=1e-9)
-    # measured -0.0905 with a held point (session 5; lattice -0.0930, paper -0.092)
-    # on this coarse mesh; the punch passes too
+    # measured -0.0905 with a held point (session 5, Morley, mesh 4; lattice -0.0930,
+    # paper -0.092); the punch and the Argyris plate at mesh 6 (session 7) pass too
     assert result["profile_slope_OP"] == pytest.approx(-0.092, abs=0.005)
     # the rim carries the push (reaction measured 1.114e-3 k a with a held point;
     # lattice 1.106e-3)
