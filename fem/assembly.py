@@ -57,8 +57,11 @@ class FvKAssembler:
                        + KG * np.einsum("iabeq,jabeq,eq->ije", cofH, self.HW, dx, optimize=True))
         self.f_q = pressure * np.einsum("ieq,eq->ie", self.VW, dx)
         self.pressure = pressure
-        self.assembler = BlockAssembler([self.dofs.T], basis.N, 1, free)
         self.order = np.concatenate([self.iu, self.iw])
+        self.assembler = BlockAssembler([self.dofs[self.order].T], basis.N, 1, free)
+        # the constant blocks element-major, as the Hessian fills them
+        self.K_uu_e = np.ascontiguousarray(np.moveaxis(self.K_uu, 2, 0))
+        self.K_bend_e = np.ascontiguousarray(np.moveaxis(self.K_bend, 2, 0))
 
     def _stress(self, e):
         tr = e[..., 0, 0, :, :] + e[..., 1, 1, :, :] if e.ndim == 5 else e[0, 0] + e[1, 1]
@@ -100,29 +103,40 @@ class FvKAssembler:
         return g
 
     def hessian(self, x):
+        """Tangent on the free dofs (CSR), element blocks by batched matrix products.
+
+        Per element and quadrature point the membrane part of K_ww is
+        c [(1 - nu) A_i : A_j + nu tr A_i tr A_j] with A_i = sym(grad W x grad phi_i),
+        written in Voigt form (xx, yy, sqrt 2 xy) so that each block is one
+        (E, n, k) @ (E, k, n) product with sqrt(dx) folded into both factors.
+        """
         xu, xw, gW, E, N = self.fields(x)
-        dx = self.dx
-        nl = len(self.order)
-        ne = dx.shape[0]
-        # d eps / d w_j = sym(grad W x grad phi_j)
-        A = 0.5 * (gW[None, :, None] * self.GW[:, None, :]
-                   + gW[None, None, :] * self.GW[:, :, None])
-        M = np.einsum("iabeq,beq->iaeq", self.S_GU, gW)
-        K_uw = np.einsum("iaeq,jaeq,eq->ije", M, self.GW, dx, optimize=True)
-        CA = self._stress(A)
-        K_ww = (np.einsum("iabeq,jabeq,eq->ije", CA, A, dx, optimize=True)
-                + np.einsum("iaeq,abeq,jbeq,eq->ije", self.GW, N, self.GW, dx, optimize=True)
-                + self.K_bend)
-        Ke = np.empty((nl, nl, ne))
-        nu_ = len(self.iu)
-        Ke[:nu_, :nu_] = self.K_uu
-        Ke[:nu_, nu_:] = K_uw
-        Ke[nu_:, :nu_] = np.swapaxes(K_uw, 0, 1)
-        Ke[nu_:, nu_:] = K_ww
-        # back to the element's local dof order, then (E, L, L) blocks
-        inv = np.argsort(self.order)
-        Ke = Ke[inv][:, inv]
-        return self.assembler.assemble([np.moveaxis(Ke, 2, 0)])
+        c, nu = self.c, self.nu
+        sq = np.sqrt(self.dx)  # (E, Q)
+        G = self.GW * sq  # (nw, 2, E, Q), weighted
+        gx, gy = gW[0], gW[1]
+        a0, a1 = gx * G[:, 0], gy * G[:, 1]
+        a2 = np.sqrt(0.5) * (gx * G[:, 1] + gy * G[:, 0])
+
+        def rows(*comps):  # (n, E, Q) each -> (E, n, k Q)
+            return np.concatenate([np.moveaxis(a, 1, 0) for a in comps], axis=2)
+
+        V = rows(a0, a1, a2)
+        T = rows(a0 + a1)
+        K_ww = c * ((1 - nu) * np.matmul(V, V.transpose(0, 2, 1))
+                    + nu * np.matmul(T, T.transpose(0, 2, 1)))
+        # geometric part: grad phi_i . N grad phi_j
+        NG = np.einsum("abeq,jbeq->jaeq", N, G)
+        Gr = rows(G[:, 0], G[:, 1])
+        K_ww += np.matmul(Gr, rows(NG[:, 0], NG[:, 1]).transpose(0, 2, 1))
+        K_ww += self.K_bend_e
+        # coupling: (S grad_s phi_u)_ab gW_b . grad phi_w,a
+        M = np.einsum("iabeq,beq->iaeq", self.S_GU, gW) * sq
+        K_uw = np.matmul(rows(M[:, 0], M[:, 1]), Gr.transpose(0, 2, 1))
+        # blocks in (u, w) order, the order the assembler's dof map is kept in
+        Ke = np.concatenate([np.concatenate([self.K_uu_e, K_uw], axis=2),
+                             np.concatenate([K_uw.transpose(0, 2, 1), K_ww], axis=2)], axis=1)
+        return self.assembler.assemble([Ke])
 
 
 def l2_project(basis, f, backend: str = "auto") -> np.ndarray:

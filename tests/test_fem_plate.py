@@ -82,12 +82,14 @@ def test_rim_penalty_is_unilateral():
     assert abs(down.reaction) < 1e-9
 
 
-def test_vectorised_assembly_equals_the_scikit_fem_forms():
+@pytest.mark.parametrize("element", ["p3-morley", "p3-argyris"])
+def test_vectorised_assembly_equals_the_scikit_fem_forms(element):
     from fem.plate import FvKPlate
 
     mesh = sheet_mesh("disk", R, 0.6, 0.15)
     model = PlateModel(young_2d=3.0, poisson=NU, bending=0.01, gaussian=-0.02,
-                       edge_bending="free", edge_inplane="free", pressure=0.7)
+                       edge_bending="free", edge_inplane="free", pressure=0.7,
+                       element=element)
     plate = FvKPlate(mesh, model)
     x = 0.05 * np.random.default_rng(0).standard_normal(plate.N)
     (es, eb), g, K = plate.reference_forms(x)
