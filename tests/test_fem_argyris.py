@@ -109,3 +109,15 @@ def test_supported_edges_are_refused_with_argyris():
                                          r"'free' only, got 'clamped'$"):
         FvKPlate(mesh, PlateModel(young_2d=1.0, poisson=0.3, bending=1.0,
                                   edge_bending="clamped", element="p3-argyris"))
+
+
+def test_auto_element_and_the_config_message():
+    from compare.config import ConfigError, load_scene
+
+    assert load_scene(preset="paper", model="fem").plate_element() == "p3-argyris"
+    plate = ["rim.enabled=false", "sheet.shape=disk", "push.force=1.0", "edge.bending=clamped"]
+    assert load_scene(model="fem", overrides=plate).plate_element() == "p3-morley"
+    with pytest.raises(ConfigError, match=r"fem.element = 'p3-argyris' needs edge.bending = "
+                                          r"'free' \(Argyris is set up for free edges\), got "
+                                          r"'clamped'"):
+        load_scene(model="fem", overrides=[*plate, "fem.element=p3-argyris"])
