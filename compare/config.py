@@ -90,6 +90,19 @@ class Fem(_Strict):
         description="more d-cone starts on the first level (lifted-sector half-widths, rad); "
                     "the lowest minimum is continued")
 
+    load_steps: list[float] = Field(
+        default_factory=list,
+        description="load continuation in the push: fractions of push.deflection (or "
+                    "push.force) solved first on the first mesh level, increasing in (0, 1)")
+
+    @field_validator("load_steps")
+    @classmethod
+    def _load_steps(cls, v):
+        if any(not 0 < f < 1 for f in v) or any(not a < b for a, b in zip(v, v[1:])):
+            raise ValueError(f"fem.load_steps = {v!r} must be fractions of the push "
+                             "increasing in (0, 1)")
+        return v
+
     @field_validator("start_half_widths")
     @classmethod
     def _start_half_widths(cls, v):

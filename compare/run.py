@@ -155,7 +155,11 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
     With ``fem.continuation`` the coarser meshes are solved first, each started
     from the previous solution (:func:`fem.points.transfer`); every projected
     start is first relaxed in-plane (:meth:`fem.plate.FvKPlate.relax_membrane`).
-    ``res.levels`` lists every level's mesh size, dofs, iterations, seconds and
+    With ``fem.load_steps`` the first level is solved first at those fractions
+    of the push (deflection or force), each from the previous, the first from
+    the developable start at its own epsilon.
+    ``res.levels`` lists every level's (and load step's, with ``load_fraction``)
+    mesh size, dofs, iterations, seconds and
     total energy (of the full sheet, as ``result.json`` reports it);
     ``res.full_sheet`` is the factor (2 on a mirror half, else 1) to the full sheet.
     """
@@ -173,15 +177,22 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
     mat = plate_material(scene)
     levels = [] if mesh is not None else list(fs.continuation)
     levels.append(fs.mesh_size)
+    # load continuation: the first level at fractions of the push, then every
+    # level at the full push
+    stages = [(levels[0], f) for f in fs.load_steps] + [(lv, 1.0) for lv in levels]
     history = []
     res = plate = None
-    for level in levels:
+    lmesh = None
+    for i, (level, fraction) in enumerate(stages):
         # every level keeps the final mesh's grading (the rim size relative to the
         # bulk size; the core size from core_size) and its own penalty rule
         ratio = level / fs.mesh_size
         rim_len = (fs.rim_size or fs.mesh_size / 3) * ratio
         t0 = time.perf_counter()
-        if mesh is None or level != fs.mesh_size:
+        same_mesh = i > 0 and stages[i - 1][0] == level
+        if same_mesh:
+            pass  # a load step on the mesh it already has
+        elif mesh is None or level != fs.mesh_size:
             lmesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, level,
                                rim_len, core_size(scene, level), half=mirror,
                                push_radius=scene.push_radius(),
@@ -195,19 +206,21 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
                 else float(scene.rim.stiffness)
         model = PlateModel(
             **mat, edge_bending=scene.edge.bending, edge_inplane=scene.edge.inplane,
-            pressure=scene.load.pressure, force=scene.push.force,
-            deflection=None if eps is None else (eps * R if R is not None else eps),
+            pressure=scene.load.pressure,
+            force=None if scene.push.force is None else fraction * scene.push.force,
+            deflection=None if eps is None else fraction * (eps * R if R is not None else eps),
             rim_radius=R, rim_height=0.0, rim_stiffness=k_rim,
             element=scene.plate_element())
         new = FvKPlate(lmesh, model)
         starts = []  # the first level's d-cone starts, when more than one
         widths = [None]
         if plate is not None:
-            x0s = [transfer(plate, res.x, new)]
+            x0s = [np.array(res.x) if same_mesh else transfer(plate, res.x, new)]
         elif R is not None and eps is not None:
             # with the mirror the fold lies on the symmetry line y = 0
             widths = [scene.start_half_width(), *fs.start_half_widths]
-            x0s = [_fem_developable_start(new, scene, 0.0 if mirror else None, hw)
+            x0s = [_fem_developable_start(new, scene, 0.0 if mirror else None, hw,
+                                          epsilon=fraction * eps)
                    for hw in widths]
         else:
             x0s = [None]
@@ -234,10 +247,15 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=iterations,
                             seconds=time.perf_counter() - t0, converged=bool(res.success),
                             energy=float(res.energy["total"]) * full))
+        if fs.load_steps:
+            history[-1]["load_fraction"] = fraction
         if starts:
             history[-1]["starts"] = starts
         if not res.success:
-            if level != fs.mesh_size:
+            if fraction < 1.0:
+                res.message = (f"{res.message} (load step {fraction!r} of the push, "
+                               f"fem.mesh_size = {level!r})")
+            elif level != fs.mesh_size:
                 res.message = f"{res.message} (continuation level fem.mesh_size = {level!r})"
             break
     res.levels = history
@@ -341,14 +359,15 @@ def run_fem(scene: Scene, callback=None, mesh=None):
     return result, surface
 
 
-def _fem_developable_start(plate, scene, fold_angle=None, half_width=None):
-    """The lattice's developable start, projected onto the plate's spaces."""
+def _fem_developable_start(plate, scene, fold_angle=None, half_width=None, epsilon=None):
+    """The lattice's developable start, projected onto the plate's spaces
+    (at the scene's push, or at ``epsilon`` during a load continuation)."""
     from dcone.geometry import developable_cone
     from fem.assembly import l2_project
 
     model = plate.model
     R = model.rim_radius
-    eps = scene.push.deflection
+    eps = scene.push.deflection if epsilon is None else epsilon
     angle = scene.start.fold_angle if fold_angle is None else fold_angle
     hw = scene.start_half_width() if half_width is None else half_width
     args = (R, eps, 0.0, angle, hw)

@@ -123,3 +123,31 @@ def test_multistart_continues_the_lowest_minimum():
     lowest = min(s["energy"] for s in starts if s["converged"])
     assert result["energy"]["total"] == pytest.approx(lowest, rel=1e-12)
     assert result["iterations"] == sum(s["iterations"] for s in starts)
+
+
+@pytest.mark.slow
+def test_load_continuation_in_the_push():
+    # the small scene at 40 % and 70 % of its push, then at the push, on one mesh.
+    # It reaches a minimum, but not the direct solve's: measured two lifted regions,
+    # 1.0 % higher in energy (docs/models.md, "Solver"), so the count is not asserted
+    scene = load_scene(preset="small", model="fem", overrides=[
+        "fem.mesh_size=3.0", "fem.symmetry=mirror", "fem.load_steps=[0.4, 0.7]"])
+    result, _ = run_scene(scene)
+    assert result["converged"], result["message"]
+    steps = result["continuation"]
+    assert [s["load_fraction"] for s in steps] == [0.4, 0.7, 1.0]
+    assert all(s["converged"] for s in steps)
+    # the energy of a pushed sheet grows with the push (~ epsilon^2 for a d-cone)
+    e = [s["energy"] for s in steps]
+    assert e[0] < e[1] < e[2] == pytest.approx(result["energy"]["total"], rel=1e-12)
+    assert result["epsilon"] == pytest.approx(0.15, rel=1e-9)
+    assert min(result["hessian_lowest_eigenvalues"]) > -1e-10
+    assert result["iterations"] == sum(s["iterations"] for s in steps)
+
+
+def test_load_steps_are_checked():
+    from compare.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"fem.load_steps = \[0.5, 0.3\] must be fractions "
+                                          r"of the push increasing in \(0, 1\)"):
+        load_scene(preset="small", model="fem", overrides=["fem.load_steps=[0.5, 0.3]"])
