@@ -98,7 +98,7 @@ class Fem(_Strict):
     @field_validator("load_steps")
     @classmethod
     def _load_steps(cls, v):
-        if any(not 0 < f < 1 for f in v) or any(not a < b for a, b in zip(v, v[1:])):
+        if any(not 0 < f < 1 for f in v) or any(not a < b for a, b in zip(v, v[1:], strict=False)):
             raise ValueError(f"fem.load_steps = {v!r} must be fractions of the push "
                              "increasing in (0, 1)")
         return v
