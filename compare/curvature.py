@@ -92,7 +92,8 @@ def curvature_tensor(reference, deformed, triangles) -> dict:
     interpolated by a quadratic in the *material* coordinates,
     :math:`w = w_0 + g\cdot X + \tfrac12 X^{\rm T} C X`; C is the curvature
     tensor in the material frame (to leading order in the strain). Boundary
-    triangles (fewer than three neighbours) get NaN.
+    triangles (fewer than three neighbours) get NaN, and so do patches whose six
+    vertices lie on one conic (no unique quadratic; condition number >= 1e10).
 
     Returns
     -------
@@ -133,7 +134,11 @@ def curvature_tensor(reference, deformed, triangles) -> dict:
     Xc = X - X[:, :3].mean(axis=1, keepdims=True)
     A = np.stack([np.ones_like(Xc[..., 0]), Xc[..., 0], Xc[..., 1], 0.5 * Xc[..., 0] ** 2,
                   Xc[..., 0] * Xc[..., 1], 0.5 * Xc[..., 1] ** 2], axis=-1)
-    coef = np.linalg.solve(A, w[..., None])[..., 0]
+    # six points on one conic (a coarse mesh's patch straddling an embedded
+    # circle) admit no unique quadratic: such a patch gets NaN like a boundary one
+    fit = np.linalg.cond(A) < 1e10
+    coef = np.full((len(A), 6), np.nan)
+    coef[fit] = np.linalg.solve(A[fit], w[fit][..., None])[..., 0]
     C = np.full((m, 2, 2), np.nan)
     C[ok, 0, 0] = coef[:, 3]
     C[ok, 0, 1] = C[ok, 1, 0] = coef[:, 4]

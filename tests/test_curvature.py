@@ -146,3 +146,16 @@ def test_region_and_band_integrals_partition_the_deficit():
     assert halves[0]["vertices"] + halves[1]["vertices"] == len(d)
     assert vertex_areas(LAT.points, LAT.triangles).sum() == pytest.approx(
         6 * 36 * np.sqrt(3) / 4)
+
+
+def test_a_patch_on_one_conic_gets_nan_not_an_error():
+    from compare.curvature import curvature_tensor
+
+    # a hexagon fan: the centre triangle's patch is its three vertices and the
+    # three across its edges, all six on the unit circle -- no unique quadratic
+    a = np.arange(6) * np.pi / 3
+    ring = np.column_stack([np.cos(a), np.sin(a)])
+    ref = np.vstack([ring, [[0.0, 0.0]]])
+    tri = np.array([[0, 2, 4], [0, 1, 2], [2, 3, 4], [4, 5, 0]])
+    out = curvature_tensor(ref, np.column_stack([ref, 0.1 * (ref ** 2).sum(axis=1)]), tri)
+    assert np.isnan(out["K"][0])

@@ -115,7 +115,7 @@ def test_multistart_continues_the_lowest_minimum():
     # fem.start_half_widths: the first level is solved from each start and the
     # lowest converged minimum is the answer (one level: the reported energy)
     scene = load_scene(preset="small", model="fem", overrides=[
-        "fem.mesh_size=3.0", "fem.symmetry=mirror", "fem.start_half_widths=[0.4, 1.1]"])
+        "fem.mesh_size=5.0", "fem.symmetry=mirror", "fem.start_half_widths=[0.4, 1.1]"])
     result, _ = run_scene(scene)
     assert result["converged"], result["message"]
     starts = result["continuation"][0]["starts"]
