@@ -57,6 +57,7 @@ def newton_minimize(
     chord_memory: int = 20,
     solver: SymmetricSolver | None = None,
     callback: Callable | None = None,
+    gtol_floor: float = 0.0,
 ) -> OptimizeResult:
     """Minimise ``fun`` by a shifted Newton method.
 
@@ -69,6 +70,13 @@ def newton_minimize(
         Start.
     gtol : float
         Stop when the max-norm of the gradient is at most this.
+    gtol_floor : float
+        Raise ``gtol`` to at least ``gtol_floor`` times the gradient's round-off
+        floor at the start, eps || |H| |x| ||_inf (the size of the internal
+        forces that cancel at equilibrium), from the first Hessian; 0: off.
+        Without it a start already nearly in balance can ask for a force the
+        arithmetic cannot resolve (measured on an Argyris plate: floor 2.7e-12,
+        asked 1e-14, 200 zero-length line-search steps).
     maxiter : int
         Newton iterations (each one Hessian evaluation and >= 1 factorisation).
     max_step : float
@@ -138,6 +146,9 @@ def newton_minimize(
             status, detail = 2, f" at iteration {it}"
             break
         gnorm = float(np.max(np.abs(g))) if n else 0.0
+        if it == 0 and gtol_floor > 0 and n:
+            floor = float(np.max(abs(H) @ np.abs(x))) * np.finfo(float).eps
+            gtol = max(gtol, gtol_floor * floor)
         if gnorm <= gtol:
             if not eig_check:
                 status = 0

@@ -128,6 +128,8 @@ class ArgyrisElement(ElementTriArgyris):
                                         optimize=True) for d in _VERTEX_DERIVS])
             self._cache = (X, key, funcs, s)
         f, s = self._cache[2][:, i], self._cache[3]
+        if i == len(_POWERS) - 1:
+            self._cache = None  # the last function served: do not keep 21 x 6 arrays
         grad = np.array([f[1], f[2]]) / s
         hess = np.array([[f[3], f[4]], [f[4], f[5]]]) / s**2
         return (DiscreteField(value=f[0], grad=grad, hess=hess),)

@@ -49,19 +49,17 @@ class FvKAssembler:
         self.VW = np.stack([np.asarray(basis.basis[i][1]) for i in self.iw])  # (6, E, Q)
         dx = self.dx
         self.S_GU = self._stress(self.SGU)
-        self.K_uu = np.einsum("iabeq,jabeq,eq->ije", self.S_GU, self.SGU, dx, optimize=True)
+        self.K_uu = np.einsum("iabeq,jabeq,eq->eij", self.S_GU, self.SGU, dx, optimize=True)
         trH = self.HW[:, 0, 0] + self.HW[:, 1, 1]
         cofH = np.stack([np.stack([self.HW[:, 1, 1], -self.HW[:, 1, 0]], 1),
                          np.stack([-self.HW[:, 0, 1], self.HW[:, 0, 0]], 1)], 1)
-        self.K_bend = (D * np.einsum("ieq,jeq,eq->ije", trH, trH, dx, optimize=True)
-                       + KG * np.einsum("iabeq,jabeq,eq->ije", cofH, self.HW, dx, optimize=True))
+        # element-major (E, n, n), as the Hessian's blocks are filled
+        self.K_bend = (D * np.einsum("ieq,jeq,eq->eij", trH, trH, dx, optimize=True)
+                       + KG * np.einsum("iabeq,jabeq,eq->eij", cofH, self.HW, dx, optimize=True))
         self.f_q = pressure * np.einsum("ieq,eq->ie", self.VW, dx)
         self.pressure = pressure
         self.order = np.concatenate([self.iu, self.iw])
         self.assembler = BlockAssembler([self.dofs[self.order].T], basis.N, 1, free)
-        # the constant blocks element-major, as the Hessian fills them
-        self.K_uu_e = np.ascontiguousarray(np.moveaxis(self.K_uu, 2, 0))
-        self.K_bend_e = np.ascontiguousarray(np.moveaxis(self.K_bend, 2, 0))
 
     def _stress(self, e):
         tr = e[..., 0, 0, :, :] + e[..., 1, 1, :, :] if e.ndim == 5 else e[0, 0] + e[1, 1]
@@ -87,7 +85,7 @@ class FvKAssembler:
         """(stretch, bend, pressure work) energies."""
         xu, xw, gW, E, N = self.fields(x)
         stretch = 0.5 * np.einsum("abeq,abeq,eq->", N, E, self.dx)
-        bend = 0.5 * np.einsum("ie,ije,je->", xw, self.K_bend, xw)
+        bend = 0.5 * np.einsum("ie,eij,je->", xw, self.K_bend, xw)
         load = -float(np.einsum("ie,ie->", self.f_q, xw)) if self.pressure else 0.0
         return float(stretch), float(bend), load
 
@@ -96,7 +94,7 @@ class FvKAssembler:
         ru = np.einsum("abeq,iabeq,eq->ie", N, self.SGU, self.dx)
         NgW = np.einsum("abeq,beq->aeq", N, gW)
         rw = (np.einsum("aeq,iaeq,eq->ie", NgW, self.GW, self.dx)
-              + np.einsum("ije,je->ie", self.K_bend, xw) - self.f_q)
+              + np.einsum("eij,je->ie", self.K_bend, xw) - self.f_q)
         g = np.zeros(self.dofs.max() + 1)
         np.add.at(g, self.dofs[self.iu], ru)
         np.add.at(g, self.dofs[self.iw], rw)
@@ -129,12 +127,12 @@ class FvKAssembler:
         NG = np.einsum("abeq,jbeq->jaeq", N, G)
         Gr = rows(G[:, 0], G[:, 1])
         K_ww += np.matmul(Gr, rows(NG[:, 0], NG[:, 1]).transpose(0, 2, 1))
-        K_ww += self.K_bend_e
+        K_ww += self.K_bend
         # coupling: (S grad_s phi_u)_ab gW_b . grad phi_w,a
         M = np.einsum("iabeq,beq->iaeq", self.S_GU, gW) * sq
         K_uw = np.matmul(rows(M[:, 0], M[:, 1]), Gr.transpose(0, 2, 1))
         # blocks in (u, w) order, the order the assembler's dof map is kept in
-        Ke = np.concatenate([np.concatenate([self.K_uu_e, K_uw], axis=2),
+        Ke = np.concatenate([np.concatenate([self.K_uu, K_uw], axis=2),
                              np.concatenate([K_uw.transpose(0, 2, 1), K_ww], axis=2)], axis=1)
         return self.assembler.assemble([Ke])
 

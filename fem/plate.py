@@ -185,7 +185,8 @@ class FvKPlate:
                 else np.bincount([self.centre_w], [model.force], minlength=self.N)
         self.rim_basis = None
         if model.rim_radius is not None and len(mesh.rim_edges) and model.rim_stiffness > 0:
-            self.rim_basis = FacetBasis(m, ElementVector(Lag()) * Plate(),
+            # the same element instance: its per-mesh basis data is set up once
+            self.rim_basis = FacetBasis(m, elem,
                                         facets=self.facets_of(mesh.rim_edges),
                                         intorder=intorder)
         self.fixed = self._fixed_dofs()
@@ -443,24 +444,16 @@ class FvKPlate:
 
 
 def default_gtol(plate: FvKPlate, x: np.ndarray) -> float:
-    r"""Newton's stopping force for the plate from state ``x``.
-
-    1e-10 of the loads or of the start's out-of-balance force, but never below
-    1000 times the round-off floor of the gradient, eps ||\,|H|\,|x|\,||_inf
-    (the size of the internal-force terms that cancel at equilibrium). Without
-    the floor a start that is already nearly in balance (a continuation level
-    carried over from the previous one) asks for a force below what the
-    arithmetic can resolve: measured, Argyris on the small d-cone (floor
-    2.7e-12, asked 1e-14) took 200 line-search steps of zero length.
-    """
+    """Newton's stopping force for the plate from state ``x``: 1e-10 of the loads
+    or of the start's out-of-balance force. :func:`solve_plate` also keeps it
+    above 1000 times the gradient's round-off floor (``gtol_floor`` of
+    :func:`dcone.newton.newton_minimize`)."""
     model, mesh = plate.model, plate.mesh
-    y = x[plate.free]
-    g = plate.objective(x)(y, 1)[1]
+    g = plate.objective(x)(x[plate.free], 1)[1]
     scale = max(abs(model.force or 0.0),
                 abs(model.pressure) * np.ptp(mesh.points[:, 0]) ** 2,
                 float(np.max(np.abs(g), initial=0.0)), 1e-300)
-    floor = float(np.max(abs(plate.hessian(x)) @ np.abs(y), initial=0.0)) * np.finfo(float).eps
-    return max(1e-10 * scale, 1e3 * floor)
+    return 1e-10 * scale
 
 
 def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=100,
@@ -482,11 +475,12 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     plate = FvKPlate(mesh, model) if plate is None else plate
     x = plate.initial() if x0 is None else plate.hold_push(x0)
     fun = plate.objective(x)
+    floor = 0.0
     if gtol is None:
-        gtol = default_gtol(plate, x)
+        gtol, floor = default_gtol(plate, x), 1e3
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,
-                          max_chord=0)
+                          max_chord=0, gtol_floor=floor)
     x[plate.free] = res.x
     res.x = x
     res.plate = plate
