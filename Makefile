@@ -33,11 +33,16 @@ demo: $(STAMP)
 paper: $(STAMP)
 	$(BIN)/dcone paper --out results/paper-full
 
+# the suite on TEST_WORKERS processes (one per core), each test file on one of
+# them (its module fixtures computed once), each single-threaded
+TEST_WORKERS ?= 2
+PYTEST := MKL_NUM_THREADS=1 $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
+
 test: $(STAMP_TEST)
-	$(BIN)/python -m pytest -q
+	$(PYTEST)
 
 test-all: $(STAMP_TEST)
-	$(BIN)/python -m pytest -q -m ''
+	$(PYTEST) -m ''
 
 lint: $(STAMP_TEST)
 	$(BIN)/ruff check .
