@@ -338,18 +338,27 @@ def newton_minimize(
 class SecantPairs:
     """The last ``memory`` secant pairs (s, y) with s.y > 0, as L-BFGS keeps them.
 
-    Stored as rows of S and Y (m, n) with the products s_i.y_j (m, m), so that
-    the two-loop recursion is four matrix-vector products with BLAS instead of
-    4m vector operations (~0.5 instead of ~1.9 ms for 20 pairs at paper size).
+    Stored as rows of S and Y (memory, n), a ring buffer written in place, with
+    the products s_i.y_j (memory, memory), so that the two-loop recursion is
+    four matrix-vector products with BLAS instead of 4m vector operations
+    (~0.5 instead of ~1.9 ms for 20 pairs at paper size) and a new pair copies
+    one row, not the whole history (restacking cost ~2 ms per chord step at
+    paper size, 0.9 s of the 23 s paper scene).
     """
 
     def __init__(self, memory: int):
         self.memory = int(memory)
         self.S = self.Y = None
-        self.SY = np.zeros((0, 0))
+        self.SY = np.zeros((max(self.memory, 0),) * 2)
+        self._count = 0  # pairs kept so far (the newest is row (count - 1) % memory)
 
     def __len__(self) -> int:
-        return 0 if self.S is None else len(self.S)
+        return min(self._count, max(self.memory, 0))
+
+    def _order(self) -> np.ndarray:
+        """Buffer rows from the oldest to the newest pair."""
+        m = len(self)
+        return (self._count - m + np.arange(m)) % self.memory
 
     def push(self, s: np.ndarray, y: np.ndarray) -> bool:
         """Keep (s, y) if its curvature s.y is positive; drop the oldest past ``memory``."""
@@ -357,17 +366,14 @@ class SecantPairs:
         if self.memory <= 0 or not sy > 1e-12 * float(np.linalg.norm(s) * np.linalg.norm(y)):
             return False
         if self.S is None:
-            self.S, self.Y = s[None, :].copy(), y[None, :].copy()
-            self.SY = np.array([[sy]])
-            return True
-        S = np.vstack([self.S, s])
-        Y = np.vstack([self.Y, y])
-        SY = np.empty((len(S), len(S)))
-        SY[:-1, :-1] = self.SY
-        SY[-1, :] = Y @ s  # s_new . y_j
-        SY[:, -1] = S @ y  # s_i . y_new
-        keep = slice(max(len(S) - self.memory, 0), None)
-        self.S, self.Y, self.SY = S[keep], Y[keep], SY[keep, keep]
+            self.S = np.empty((self.memory, s.size))
+            self.Y = np.empty((self.memory, s.size))
+        row = self._count % self.memory
+        self.S[row], self.Y[row] = s, y
+        self._count += 1
+        rows = self._order()
+        self.SY[row, rows] = self.Y[rows] @ s  # s_new . y_j
+        self.SY[rows, row] = self.S[rows] @ y  # s_i . y_new
         return True
 
     def apply(self, fac, g: np.ndarray) -> np.ndarray:
@@ -379,17 +385,23 @@ class SecantPairs:
         pairs correct the stale Hessian along the directions just travelled,
         which is where the d-cone's anharmonic soft modes make it wrong.
         """
-        if self.S is None:
+        m = len(self)
+        if m == 0:
             return fac.solve(g)
-        m = len(self.S)
-        rho = 1.0 / np.diag(self.SY)
-        Sg = self.S @ g
+        rows = self._order()  # arange(m) until the buffer wraps
+        S, Y = self.S[:m], self.Y[:m]
+        # products with the buffer in its storage order, the recursion in time order
+        pos = np.empty(m, dtype=int)
+        pos[rows] = np.arange(m)
+        SY = self.SY[np.ix_(rows, rows)]
+        rho = 1.0 / np.diag(SY)
+        Sg = (S @ g)[rows]
         a = np.zeros(m)
         for i in range(m - 1, -1, -1):  # newest first
-            a[i] = rho[i] * (Sg[i] - self.SY[i, i + 1:] @ a[i + 1:])
-        r = fac.solve(g - self.Y.T @ a)
-        Yr = self.Y @ r
+            a[i] = rho[i] * (Sg[i] - SY[i, i + 1:] @ a[i + 1:])
+        r = fac.solve(g - Y.T @ a[pos])
+        Yr = (Y @ r)[rows]
         b = np.zeros(m)
         for i in range(m):  # oldest first
-            b[i] = rho[i] * (Yr[i] + self.SY[:i, i] @ (a[:i] - b[:i]))
-        return r + self.S.T @ (a - b)
+            b[i] = rho[i] * (Yr[i] + SY[:i, i] @ (a[:i] - b[:i]))
+        return r + S.T @ (a - b)[pos]

@@ -137,6 +137,65 @@ class FvKAssembler:
         return self.assembler.assemble([Ke])
 
 
+class RimContact:
+    r"""The rim's unilateral contact penalty with its basis values tabulated once.
+
+    :math:`U = \tfrac{k_r}{2}\int_{rim} \max(w - h_r, 0)^2\,ds` over the rim's
+    mesh edges, on the facet basis's quadrature. The w values at the rim's
+    quadrature points are one sparse product ``B x`` (B: (F Q, N), the w part
+    of every basis function there), so energy, gradient
+    :math:`k_r B^T (ds \cdot gap)` and tangent
+    :math:`k_r B_f^T \mathrm{diag}(ds \cdot [w > h_r]) B_f` (free columns) cost
+    a few sparse products instead of three generic scikit-fem forms (each
+    re-interpolating the state) and a free-dof slice of the full matrix per
+    Newton step.
+
+    Parameters
+    ----------
+    facet_basis : skfem FacetBasis
+        On the rim's facets, of the plate's (u, w) element: component 1 is w.
+    stiffness, height : float
+        k_r (force per length^2) and h_r (length).
+    free : (N,) bool array
+        The degrees of freedom kept in the tangent.
+    """
+
+    def __init__(self, facet_basis, stiffness: float, height: float, free: np.ndarray):
+        import scipy.sparse as sp
+
+        fb = facet_basis
+        dofs = fb.element_dofs  # (L, F)
+        vals = np.stack([np.asarray(fb.basis[i][1]) for i in range(fb.Nbfun)])  # (L, F, Q)
+        L, F, Q = vals.shape
+        rows = np.broadcast_to(np.arange(F * Q).reshape(1, F, Q), vals.shape)
+        cols = np.broadcast_to(dofs[:, :, None], vals.shape)
+        keep = vals != 0.0
+        self.B = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(F * Q, fb.N))
+        self.B_free = self.B[:, np.flatnonzero(free)].tocsc()
+        self.ds = np.asarray(fb.dx).reshape(-1)  # (F Q,)
+        self.stiffness = float(stiffness)
+        self.height = float(height)
+
+    def gap(self, x: np.ndarray) -> np.ndarray:
+        """max(w - h_r, 0) at the rim's quadrature points, (F Q,)."""
+        return np.maximum(self.B @ x - self.height, 0.0)
+
+    def energy(self, x: np.ndarray) -> float:
+        gap = self.gap(x)
+        return 0.5 * self.stiffness * float(self.ds @ (gap * gap))
+
+    def gradient(self, x: np.ndarray) -> np.ndarray:
+        return self.stiffness * (self.B.T @ (self.ds * self.gap(x)))
+
+    def hessian(self, x: np.ndarray):
+        """Tangent on the free dofs (CSR, only the rim's couplings)."""
+        import scipy.sparse as sp
+
+        active = (self.B @ x > self.height) * self.ds * self.stiffness
+        Bf = self.B_free
+        return (Bf.T @ sp.diags(active) @ Bf).tocsr()
+
+
 def l2_project(basis, f, backend: str = "auto") -> np.ndarray:
     r"""L2 projection of a field onto a scikit-fem basis, vectorised.
 

@@ -192,12 +192,14 @@ class FvKPlate:
         self.fixed = self._fixed_dofs()
         self.free = np.setdiff1d(np.arange(self.N), self.fixed)
         self._forms()
-        from fem.assembly import FvKAssembler
+        from fem.assembly import FvKAssembler, RimContact
 
         mask = np.zeros(self.N, dtype=bool)
         mask[self.free] = True
         self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
                                  model.kappa_g, model.pressure, mask)
+        self.rim = None if self.rim_basis is None else \
+            RimContact(self.rim_basis, model.rim_stiffness, model.rim_height, mask)
 
     def _pad_load(self, inside: np.ndarray, force: float) -> np.ndarray:
         """Load vector (N,) of a uniform pressure of resultant F on the push disk.
@@ -324,20 +326,16 @@ class FvKPlate:
 
     def energy_terms(self, x: np.ndarray) -> dict:
         """``stretch``, ``bend``, ``rim``, ``push`` (and ``pressure``) energies of state x."""
-        f = self._f
         stretch, bend, load = self.fast.energy(x)
         out = dict(stretch=stretch, bend=bend, pressure=load)
-        out["rim"] = float(f["rim_energy"].assemble(self.rim_basis,
-                                                    prev=self.rim_basis.interpolate(x))) \
-            if self.rim_basis is not None else 0.0
+        out["rim"] = self.rim.energy(x) if self.rim is not None else 0.0
         out["push"] = -float(self._push_load @ x) if self._push_load is not None else 0.0
         return out
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
-        f = self._f
         g = self.fast.gradient(x)
-        if self.rim_basis is not None:
-            g = g + f["rim_residual"].assemble(self.rim_basis, prev=self.rim_basis.interpolate(x))
+        if self.rim is not None:
+            g = g + self.rim.gradient(x)
         if self._push_load is not None:
             g = g - self._push_load
         return g
@@ -345,10 +343,8 @@ class FvKPlate:
     def hessian(self, x: np.ndarray) -> sp.csr_matrix:
         """Tangent on the free dofs."""
         K = self.fast.hessian(x)
-        if self.rim_basis is not None:
-            Kr = self._f["rim_tangent"].assemble(self.rim_basis,
-                                                 prev=self.rim_basis.interpolate(x)).tocsr()
-            K = K + Kr[self.free][:, self.free]
+        if self.rim is not None:
+            K = K + self.rim.hessian(x)
         return K
 
     def reference_forms(self, x: np.ndarray):

@@ -109,6 +109,30 @@ def test_vectorised_assembly_equals_the_scikit_fem_forms(element):
     assert fd == pytest.approx(plate.fast.gradient(x) @ d, rel=1e-7)
 
 
+@pytest.mark.parametrize("element", ["p3-morley", "p3-argyris"])
+def test_tabulated_rim_contact_equals_the_scikit_fem_forms(element):
+    # fem.assembly.RimContact (B x at the rim's quadrature points) against the
+    # generic forms it replaced, on a state with the rim partly in contact
+    from fem.plate import FvKPlate
+
+    mesh = sheet_mesh("disk", R, 0.6, 0.15)
+    model = PlateModel(young_2d=3.0, poisson=NU, bending=0.01, edge_bending="free",
+                       edge_inplane="free", rim_radius=0.6, rim_height=0.01,
+                       rim_stiffness=50.0, element=element)
+    plate = FvKPlate(mesh, model)
+    x = 0.02 * np.random.default_rng(2).standard_normal(plate.N)
+    rim = plate.rim
+    gap = rim.gap(x)
+    assert 0 < np.count_nonzero(gap) < gap.size  # some in contact, some not
+    f, ip = plate._f, plate.rim_basis.interpolate(x)
+    e = f["rim_energy"].assemble(plate.rim_basis, prev=ip)
+    g = f["rim_residual"].assemble(plate.rim_basis, prev=ip)
+    K = f["rim_tangent"].assemble(plate.rim_basis, prev=ip).tocsr()[plate.free][:, plate.free]
+    assert rim.energy(x) == pytest.approx(e, rel=1e-12)
+    assert np.abs(rim.gradient(x) - g).max() <= 1e-12 * np.abs(g).max()
+    assert abs(rim.hessian(x) - K).max() <= 1e-12 * abs(K).max()
+
+
 # large deflection: clamped, in-plane immovable plate, h/R = 0.01, against the
 # independent axisymmetric FvK solution (fem/axisymmetric.py: solve_bvp on the radial
 # equations, no code shared with the plate)

@@ -127,7 +127,7 @@ def test_chord_secant_pairs_satisfy_the_secant_equation():
     B = sp.csr_matrix(np.diag(np.diag(A)))  # the stale, factorised one
     fac = SymmetricSolver("splu").factorize(B)
     pairs, kept = SecantPairs(memory=3), []
-    for _ in range(4):
+    for _ in range(8):  # the ring buffer wraps twice
         s_ = rng.standard_normal(n)
         assert pairs.push(s_, A @ s_)
         kept = [*kept, (s_, A @ s_)][-3:]
