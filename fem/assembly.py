@@ -29,9 +29,14 @@ class FvKAssembler:
         Uniform load q along +z.
     free : (N,) bool array
         Degrees of freedom kept in the Hessian.
+    extra : sequence of (B, n) int arrays, optional
+        Dofs of further element terms added to the tangent (the rim contact's
+        facets), so that their blocks land on the same fixed pattern: a sum of
+        two sparse matrices would change the pattern with the contact set, and
+        each change costs a new symbolic factorisation.
     """
 
-    def __init__(self, basis, young_2d, poisson, bending, gaussian, pressure, free):
+    def __init__(self, basis, young_2d, poisson, bending, gaussian, pressure, free, extra=()):
         self.c = young_2d / (1 - poisson**2)
         self.nu = poisson
         D, KG = bending, gaussian
@@ -59,7 +64,8 @@ class FvKAssembler:
         self.f_q = pressure * np.einsum("ieq,eq->ie", self.VW, dx)
         self.pressure = pressure
         self.order = np.concatenate([self.iu, self.iw])
-        self.assembler = BlockAssembler([self.dofs[self.order].T], basis.N, 1, free)
+        self.n_extra = len(extra)
+        self.assembler = BlockAssembler([self.dofs[self.order].T, *extra], basis.N, 1, free)
 
     def _stress(self, e):
         tr = e[..., 0, 0, :, :] + e[..., 1, 1, :, :] if e.ndim == 5 else e[0, 0] + e[1, 1]
@@ -100,8 +106,11 @@ class FvKAssembler:
         np.add.at(g, self.dofs[self.iw], rw)
         return g
 
-    def hessian(self, x):
+    def hessian(self, x, extra_blocks=()):
         """Tangent on the free dofs (CSR), element blocks by batched matrix products.
+
+        ``extra_blocks``: the (B, n, n) blocks of the ``extra`` terms, added on
+        the same pattern.
 
         Per element and quadrature point the membrane part of K_ww is
         c [(1 - nu) A_i : A_j + nu tr A_i tr A_j] with A_i = sym(grad W x grad phi_i),
@@ -134,7 +143,9 @@ class FvKAssembler:
         # blocks in (u, w) order, the order the assembler's dof map is kept in
         Ke = np.concatenate([np.concatenate([self.K_uu, K_uw], axis=2),
                              np.concatenate([K_uw.transpose(0, 2, 1), K_ww], axis=2)], axis=1)
-        return self.assembler.assemble([Ke])
+        if len(extra_blocks) != self.n_extra:
+            raise ValueError(f"{len(extra_blocks)} extra blocks for {self.n_extra} extra terms")
+        return self.assembler.assemble([Ke, *extra_blocks])
 
 
 class RimContact:
@@ -143,12 +154,13 @@ class RimContact:
     :math:`U = \tfrac{k_r}{2}\int_{rim} \max(w - h_r, 0)^2\,ds` over the rim's
     mesh edges, on the facet basis's quadrature. The w values at the rim's
     quadrature points are one sparse product ``B x`` (B: (F Q, N), the w part
-    of every basis function there), so energy, gradient
-    :math:`k_r B^T (ds \cdot gap)` and tangent
-    :math:`k_r B_f^T \mathrm{diag}(ds \cdot [w > h_r]) B_f` (free columns) cost
-    a few sparse products instead of three generic scikit-fem forms (each
-    re-interpolating the state) and a free-dof slice of the full matrix per
-    Newton step.
+    of every basis function there), so the energy and the gradient
+    :math:`k_r B^T (ds \cdot gap)` are a few sparse products, and the tangent
+    :math:`k_r \sum_q ds_q [w_q > h_r]\, b_q b_q^T` is one (F, n, n) block per
+    rim facet over its element's n w dofs (``connectivity``), added on the
+    plate's fixed pattern -- instead of three generic scikit-fem forms (each
+    re-interpolating the state) and a sparse sum whose pattern changed with
+    the contact set (a new symbolic factorisation each time).
 
     Parameters
     ----------
@@ -156,44 +168,40 @@ class RimContact:
         On the rim's facets, of the plate's (u, w) element: component 1 is w.
     stiffness, height : float
         k_r (force per length^2) and h_r (length).
-    free : (N,) bool array
-        The degrees of freedom kept in the tangent.
     """
 
-    def __init__(self, facet_basis, stiffness: float, height: float, free: np.ndarray):
+    def __init__(self, facet_basis, stiffness: float, height: float):
         import scipy.sparse as sp
 
         fb = facet_basis
-        dofs = fb.element_dofs  # (L, F)
         vals = np.stack([np.asarray(fb.basis[i][1]) for i in range(fb.Nbfun)])  # (L, F, Q)
-        L, F, Q = vals.shape
-        rows = np.broadcast_to(np.arange(F * Q).reshape(1, F, Q), vals.shape)
-        cols = np.broadcast_to(dofs[:, :, None], vals.shape)
-        keep = vals != 0.0
-        self.B = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(F * Q, fb.N))
-        self.B_free = self.B[:, np.flatnonzero(free)].tocsc()
-        self.ds = np.asarray(fb.dx).reshape(-1)  # (F Q,)
+        iw = np.flatnonzero(np.abs(vals).max(axis=(1, 2)) > 0)  # the w functions
+        self.V = vals[iw]  # (n, F, Q)
+        self.connectivity = np.ascontiguousarray(fb.element_dofs[iw].T)  # (F, n)
+        n, F, Q = self.V.shape
+        rows = np.broadcast_to(np.arange(F * Q).reshape(1, F, Q), self.V.shape)
+        cols = np.broadcast_to(self.connectivity.T[:, :, None], self.V.shape)
+        self.B = sp.csr_matrix((self.V.ravel(), (rows.ravel(), cols.ravel())),
+                               shape=(F * Q, fb.N))
+        self.ds = np.asarray(fb.dx)  # (F, Q)
         self.stiffness = float(stiffness)
         self.height = float(height)
 
     def gap(self, x: np.ndarray) -> np.ndarray:
-        """max(w - h_r, 0) at the rim's quadrature points, (F Q,)."""
-        return np.maximum(self.B @ x - self.height, 0.0)
+        """max(w - h_r, 0) at the rim's quadrature points, (F, Q)."""
+        return np.maximum(self.B @ x - self.height, 0.0).reshape(self.ds.shape)
 
     def energy(self, x: np.ndarray) -> float:
         gap = self.gap(x)
-        return 0.5 * self.stiffness * float(self.ds @ (gap * gap))
+        return 0.5 * self.stiffness * float(np.sum(self.ds * gap * gap))
 
     def gradient(self, x: np.ndarray) -> np.ndarray:
-        return self.stiffness * (self.B.T @ (self.ds * self.gap(x)))
+        return self.stiffness * (self.B.T @ (self.ds * self.gap(x)).ravel())
 
-    def hessian(self, x: np.ndarray):
-        """Tangent on the free dofs (CSR, only the rim's couplings)."""
-        import scipy.sparse as sp
-
-        active = (self.B @ x > self.height) * self.ds * self.stiffness
-        Bf = self.B_free
-        return (Bf.T @ sp.diags(active) @ Bf).tocsr()
+    def blocks(self, x: np.ndarray) -> np.ndarray:
+        """Tangent blocks (F, n, n) on ``connectivity``."""
+        active = (self.B @ x > self.height).reshape(self.ds.shape) * self.ds * self.stiffness
+        return np.einsum("ifq,jfq,fq->fij", self.V, self.V, active, optimize=True)
 
 
 def l2_project(basis, f, backend: str = "auto") -> np.ndarray:

@@ -196,10 +196,11 @@ class FvKPlate:
 
         mask = np.zeros(self.N, dtype=bool)
         mask[self.free] = True
-        self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
-                                 model.kappa_g, model.pressure, mask)
         self.rim = None if self.rim_basis is None else \
-            RimContact(self.rim_basis, model.rim_stiffness, model.rim_height, mask)
+            RimContact(self.rim_basis, model.rim_stiffness, model.rim_height)
+        self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
+                                 model.kappa_g, model.pressure, mask,
+                                 extra=() if self.rim is None else [self.rim.connectivity])
 
     def _pad_load(self, inside: np.ndarray, force: float) -> np.ndarray:
         """Load vector (N,) of a uniform pressure of resultant F on the push disk.
@@ -342,10 +343,7 @@ class FvKPlate:
 
     def hessian(self, x: np.ndarray) -> sp.csr_matrix:
         """Tangent on the free dofs."""
-        K = self.fast.hessian(x)
-        if self.rim is not None:
-            K = K + self.rim.hessian(x)
-        return K
+        return self.fast.hessian(x, () if self.rim is None else [self.rim.blocks(x)])
 
     def reference_forms(self, x: np.ndarray):
         """(stretch, bend), gradient and full tangent from the plain scikit-fem forms.

@@ -130,7 +130,11 @@ def test_tabulated_rim_contact_equals_the_scikit_fem_forms(element):
     K = f["rim_tangent"].assemble(plate.rim_basis, prev=ip).tocsr()[plate.free][:, plate.free]
     assert rim.energy(x) == pytest.approx(e, rel=1e-12)
     assert np.abs(rim.gradient(x) - g).max() <= 1e-12 * np.abs(g).max()
-    assert abs(rim.hessian(x) - K).max() <= 1e-12 * abs(K).max()
+    # the tangent's rim part, added on the plate's fixed pattern
+    K_rim = plate.hessian(x) - plate.fast.hessian(x, [0.0 * rim.blocks(x)])
+    assert abs(K_rim - K).max() <= 1e-12 * abs(K).max()
+    # and the pattern does not change with the contact set
+    assert np.array_equal(plate.hessian(x).indices, plate.hessian(0.0 * x).indices)
 
 
 # large deflection: clamped, in-plane immovable plate, h/R = 0.01, against the
