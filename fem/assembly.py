@@ -63,6 +63,14 @@ class FvKAssembler:
                        + KG * np.einsum("iabeq,jabeq,eq->eij", cofH, self.HW, dx, optimize=True))
         self.f_q = pressure * np.einsum("ieq,eq->ie", self.VW, dx)
         self.pressure = pressure
+        # element-major copies for the tangent, sqrt(dx) folded in (state-free):
+        # G_a (E, nw, Q) the w gradients, Gr (E, nw, 2Q) both side by side, and
+        # S_ab (E, nu, Q) the u functions' membrane stresses
+        sq = np.sqrt(dx)
+        self._G = [np.ascontiguousarray(np.moveaxis(self.GW[:, a] * sq, 1, 0)) for a in range(2)]
+        self._Gr = np.concatenate(self._G, axis=2)
+        self._S = [[np.ascontiguousarray(np.moveaxis(self.S_GU[:, a, b] * sq, 1, 0))
+                    for b in range(2)] for a in range(2)]
         self.order = np.concatenate([self.iu, self.iw])
         self.n_extra = len(extra)
         self.assembler = BlockAssembler([self.dofs[self.order].T, *extra], basis.N, 1, free)
@@ -119,27 +127,23 @@ class FvKAssembler:
         """
         xu, xw, gW, E, N = self.fields(x)
         c, nu = self.c, self.nu
-        sq = np.sqrt(self.dx)  # (E, Q)
-        G = self.GW * sq  # (nw, 2, E, Q), weighted
-        gx, gy = gW[0], gW[1]
-        a0, a1 = gx * G[:, 0], gy * G[:, 1]
-        a2 = np.sqrt(0.5) * (gx * G[:, 1] + gy * G[:, 0])
-
-        def rows(*comps):  # (n, E, Q) each -> (E, n, k Q)
-            return np.concatenate([np.moveaxis(a, 1, 0) for a in comps], axis=2)
-
-        V = rows(a0, a1, a2)
-        T = rows(a0 + a1)
+        G0, G1, Gr = self._G[0], self._G[1], self._Gr  # (E, nw, Q), (E, nw, 2Q)
+        gx, gy = gW[0][:, None, :], gW[1][:, None, :]  # (E, 1, Q)
+        a0, a1 = gx * G0, gy * G1
+        V = np.concatenate([a0, a1, np.sqrt(0.5) * (gx * G1 + gy * G0)], axis=2)
+        T = a0 + a1
         K_ww = c * ((1 - nu) * np.matmul(V, V.transpose(0, 2, 1))
                     + nu * np.matmul(T, T.transpose(0, 2, 1)))
         # geometric part: grad phi_i . N grad phi_j
-        NG = np.einsum("abeq,jbeq->jaeq", N, G)
-        Gr = rows(G[:, 0], G[:, 1])
-        K_ww += np.matmul(Gr, rows(NG[:, 0], NG[:, 1]).transpose(0, 2, 1))
+        n00, n01 = N[0, 0][:, None, :], N[0, 1][:, None, :]
+        n10, n11 = N[1, 0][:, None, :], N[1, 1][:, None, :]
+        NG = np.concatenate([n00 * G0 + n01 * G1, n10 * G0 + n11 * G1], axis=2)
+        K_ww += np.matmul(Gr, NG.transpose(0, 2, 1))
         K_ww += self.K_bend
         # coupling: (S grad_s phi_u)_ab gW_b . grad phi_w,a
-        M = np.einsum("iabeq,beq->iaeq", self.S_GU, gW) * sq
-        K_uw = np.matmul(rows(M[:, 0], M[:, 1]), Gr.transpose(0, 2, 1))
+        S = self._S
+        M = np.concatenate([S[0][0] * gx + S[0][1] * gy, S[1][0] * gx + S[1][1] * gy], axis=2)
+        K_uw = np.matmul(M, Gr.transpose(0, 2, 1))
         # blocks in (u, w) order, the order the assembler's dof map is kept in
         Ke = np.concatenate([np.concatenate([self.K_uu, K_uw], axis=2),
                              np.concatenate([K_uw.transpose(0, 2, 1), K_ww], axis=2)], axis=1)
