@@ -18,6 +18,52 @@ def _scatter_add(data, slot, values):  # pragma: no cover - compiled
             data[k] += values[e]
 
 
+@njit(cache=True)
+def _counting_order(keys, n_keys, within):  # pragma: no cover - compiled
+    """Stable counting sort: the order of ``within`` (indices) by ``keys[within]``."""
+    count = np.zeros(n_keys + 1, dtype=np.int64)
+    for k in within:
+        count[keys[k] + 1] += 1
+    fill = np.cumsum(count)
+    out = np.empty(within.shape[0], dtype=np.int64)
+    for k in within:
+        out[fill[keys[k]]] = k
+        fill[keys[k]] += 1
+    return out
+
+
+@njit(cache=True)
+def _pair_pattern(rows, cols, n_vertices):  # pragma: no cover - compiled
+    """Unique (row, col) vertex pairs in CSR order, and each input pair's slot.
+
+    Two stable counting sorts (by column, then by row: a radix sort), then one
+    pass that merges duplicates: O(K + n) for K pairs, against a global sort of
+    K int64 keys (10M pairs of an 80k-dof Argyris plate: ~0.4 s against 1.5 s).
+
+    Returns ``vptr`` (n_vertices + 1,), ``vcol`` (unique pairs,), ``vslot`` (K,).
+    """
+    K = rows.shape[0]
+    order = _counting_order(rows, n_vertices,
+                            _counting_order(cols, n_vertices, np.arange(K)))
+    vslot = np.empty(K, dtype=np.int64)
+    vcol = np.empty(K, dtype=np.int64)
+    vptr = np.zeros(n_vertices + 1, dtype=np.int64)
+    n = 0
+    last_r, last_c = -1, -1
+    for k in order:
+        r, c = rows[k], cols[k]
+        if r != last_r or c != last_c:
+            vcol[n] = c
+            n += 1
+            vptr[r + 1] = n
+            last_r, last_c = r, c
+        vslot[k] = n - 1
+    for r in range(n_vertices):  # rows without pairs end where the previous did
+        if vptr[r + 1] < vptr[r]:
+            vptr[r + 1] = vptr[r]
+    return vptr, vcol[:n].copy(), vslot
+
+
 class BlockAssembler:
     """Sparse assembly of element Hessian blocks onto a fixed sparsity pattern.
 
@@ -52,25 +98,30 @@ class BlockAssembler:
         self.free = free
         index = -np.ones(nd, dtype=np.int64)
         index[free] = np.arange(self.n)
-        # the vertex-pair pattern: one sort over the B_t n_t^2 vertex pairs
-        # (d^2 = 9 times fewer keys than the dof pairs)
+        # the vertex-pair pattern from the B_t n_t^2 vertex pairs (d^2 = 9 times
+        # fewer than the dof pairs), by a compiled counting sort
         conns = [np.asarray(c, dtype=np.int64).reshape(len(c), -1) for c in connectivity]
-        keys = np.concatenate([(c[:, :, None] * n_vertices + c[:, None, :]).ravel()
+        prow = np.concatenate([np.broadcast_to(c[:, :, None], (*c.shape, c.shape[1])).ravel()
                                for c in conns])
-        vuniq, vslot = np.unique(keys, return_inverse=True)
-        vcol = vuniq % n_vertices
-        vptr = np.searchsorted(vuniq // n_vertices, np.arange(n_vertices + 1))
+        pcol = np.concatenate([np.broadcast_to(c[:, None, :], (*c.shape, c.shape[1])).ravel()
+                               for c in conns])
+        vptr, vcol, vslot = _pair_pattern(prow, pcol, n_vertices)
+        nv = len(vcol)
         deg = np.diff(vptr)
         # the pattern over all dofs, in CSR order: vertex row p, dof i, then its
         # neighbours q ascending, dof j; dof row (p, i) starts at
         # d^2 vptr[p] + i d deg[p], and (q, j) sits d (slot(p, q) - vptr[p]) + j into it
         row_start = d * d * vptr[:-1, None] + np.arange(d)[None, :] * (d * deg)[:, None]
-        pos = np.arange(d * d * len(vuniq))
-        vp = np.repeat(np.arange(n_vertices), d * d * deg)
-        local = pos - d * d * vptr[vp]
-        rest = local % (d * deg[vp])
-        rows = d * vp + local // (d * deg[vp])
-        cols = d * vcol[vptr[vp] + rest // d] + rest % d
+        if d == 1:  # one dof per vertex: the vertex pattern is the pattern
+            rows = np.repeat(np.arange(n_vertices), deg)
+            cols = vcol
+        else:
+            pos = np.arange(d * d * nv)
+            vp = np.repeat(np.arange(n_vertices), d * d * deg)
+            local = pos - d * d * vptr[vp]
+            rest = local % (d * deg[vp])
+            rows = d * vp + local // (d * deg[vp])
+            cols = d * vcol[vptr[vp] + rest // d] + rest % d
         # keep the free rows and columns, renumbered
         keep = free[rows] & free[cols]
         renumber = np.where(keep, np.cumsum(keep) - 1, -1)
@@ -83,8 +134,12 @@ class BlockAssembler:
         ar = np.arange(d)
         for c in conns:
             nb, nt = c.shape
-            vs = vslot[start:start + nb * nt * nt].reshape(nb, nt, nt)
+            vs = vslot[start:start + nb * nt * nt]
             start += nb * nt * nt
+            if d == 1:
+                self._slots.append(renumber[vs])
+                continue
+            vs = vs.reshape(nb, nt, nt)
             full = (row_start[c][:, :, :, None, None]
                     + (d * (vs - vptr[c][:, :, None]))[:, :, None, :, None]
                     + ar)

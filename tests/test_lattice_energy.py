@@ -98,3 +98,29 @@ def test_rim_kernel_equals_the_array_formula():
     assert fast.energy == pytest.approx(full.energy, rel=1e-13)
     np.testing.assert_allclose(fast.gradient, full.gradient, rtol=1e-12,
                                atol=1e-14 * np.abs(full.gradient).max())
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_block_assembly_equals_a_coo_sum(d):
+    # the compiled pattern (counting sorts) and the scatter against scipy's own
+    # duplicate summation, with two terms, repeated vertices across elements,
+    # an isolated vertex and fixed dofs
+    import scipy.sparse as sp
+
+    rng = np.random.default_rng(5)
+    nv = 40
+    conns = [rng.integers(0, nv - 1, size=(30, 4)), rng.integers(0, nv - 1, size=(25, 2))]
+    blocks = [rng.standard_normal((len(c), c.shape[1] * d, c.shape[1] * d)) for c in conns]
+    free = rng.random(nv * d) > 0.2
+    A = BlockAssembler(conns, nv, d, free).assemble(blocks)
+    rows, cols, vals = [], [], []
+    for c, b in zip(conns, blocks, strict=True):
+        dof = (d * c[:, :, None] + np.arange(d)).reshape(len(c), -1)
+        rows.append(np.broadcast_to(dof[:, :, None], b.shape).ravel())
+        cols.append(np.broadcast_to(dof[:, None, :], b.shape).ravel())
+        vals.append(b.ravel())
+    ref = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                        shape=(nv * d, nv * d)).tocsr()[free][:, free]
+    assert A.has_canonical_format
+    assert abs(A - ref).max() <= 1e-14
+    assert A.nnz == ref.nnz  # no more entries than the connectivity couples
