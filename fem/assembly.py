@@ -72,6 +72,8 @@ class FvKAssembler:
         self._S = [[np.ascontiguousarray(np.moveaxis(self.S_GU[:, a, b] * sq, 1, 0))
                     for b in range(2)] for a in range(2)]
         self.order = np.concatenate([self.iu, self.iw])
+        self.N = basis.N
+        self._grad_dofs = self.dofs[self.order].ravel()  # (u, w) rows, as gradient stacks them
         self.n_extra = len(extra)
         self.assembler = BlockAssembler([self.dofs[self.order].T, *extra], basis.N, 1, free)
 
@@ -109,10 +111,8 @@ class FvKAssembler:
         NgW = np.einsum("abeq,beq->aeq", N, gW)
         rw = (np.einsum("aeq,iaeq,eq->ie", NgW, self.GW, self.dx)
               + np.einsum("eij,je->ie", self.K_bend, xw) - self.f_q)
-        g = np.zeros(self.dofs.max() + 1)
-        np.add.at(g, self.dofs[self.iu], ru)
-        np.add.at(g, self.dofs[self.iw], rw)
-        return g
+        return np.bincount(self._grad_dofs, np.concatenate([ru, rw]).ravel(),
+                           minlength=self.N)
 
     def hessian(self, x, extra_blocks=()):
         """Tangent on the free dofs (CSR), element blocks by batched matrix products.
