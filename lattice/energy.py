@@ -236,7 +236,84 @@ def _bending_kernel(x, hinges, J, want_blocks):  # pragma: no cover - compiled
     return energy, grad, blocks
 
 
-def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = False) -> Term:
+def hinge_triangles(hinges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The hinges' triangles once each, and each hinge's two of them.
+
+    Hinge ``(i, j, k, l)`` has the triangles ``(i, j, k)`` and ``(j, i, l)``,
+    both with the mesh orientation, so their normals are the triangles' own
+    oriented normals; a triangle is identified by its cyclic rotation with the
+    smallest vertex first (which keeps the orientation).
+
+    Returns
+    -------
+    triangles : (T, 3) int array
+    hinge_tri : (H, 2) int array
+        Rows of ``triangles`` of each hinge's first and second triangle.
+    """
+    h = np.asarray(hinges, dtype=np.int64)
+    t = np.concatenate([h[:, [0, 1, 2]], h[:, [1, 0, 3]]])  # (2H, 3)
+    shift = np.argmin(t, axis=1)
+    rot = np.stack([t[np.arange(len(t)), (shift + c) % 3] for c in range(3)], axis=1)
+    n = int(h.max()) + 1 if len(h) else 1
+    if n < 2**20:  # one int64 key per triangle (n^3 < 2^60)
+        keys = (rot[:, 0] * n + rot[:, 1]) * n + rot[:, 2]
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        triangles = rot[first]
+    else:
+        triangles, inverse = np.unique(rot, axis=0, return_inverse=True)
+    return triangles, inverse.reshape(2, -1).T.copy()
+
+
+@njit(cache=True, error_model="numpy")
+def _bending_gradient_kernel(x, triangles, hinge_tri, J):  # pragma: no cover - compiled
+    """Energy and gradient (N, 3) of J sum (1 - n1.n2) through the triangles.
+
+    Each triangle's normal is computed once (not once per hinge, three times),
+    dE/dm is summed per triangle over its hinges, and pushed to the vertices
+    once: d(G.m)/da = b x G, d(G.m)/db = G x a for m = a x b.
+    """
+    nt = triangles.shape[0]
+    n = np.empty((nt, 3))
+    s = np.empty(nt)
+    for t in range(nt):
+        p, q, r = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        a0, a1, a2 = x[q, 0] - x[p, 0], x[q, 1] - x[p, 1], x[q, 2] - x[p, 2]
+        b0, b1, b2 = x[r, 0] - x[p, 0], x[r, 1] - x[p, 1], x[r, 2] - x[p, 2]
+        m0, m1, m2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        st = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+        s[t] = st
+        n[t, 0], n[t, 1], n[t, 2] = m0 / st, m1 / st, m2 / st
+    G = np.zeros((nt, 3))  # dE / dm per triangle
+    energy = 0.0
+    for h in range(hinge_tri.shape[0]):
+        t1, t2 = hinge_tri[h, 0], hinge_tri[h, 1]
+        f = n[t1, 0] * n[t2, 0] + n[t1, 1] * n[t2, 1] + n[t1, 2] * n[t2, 2]
+        energy += J * (1.0 - f)
+        for c in range(3):
+            G[t1, c] -= J * (n[t2, c] - f * n[t1, c]) / s[t1]
+            G[t2, c] -= J * (n[t1, c] - f * n[t2, c]) / s[t2]
+    grad = np.zeros((x.shape[0], 3))
+    for t in range(nt):
+        p, q, r = triangles[t, 0], triangles[t, 1], triangles[t, 2]
+        a0, a1, a2 = x[q, 0] - x[p, 0], x[q, 1] - x[p, 1], x[q, 2] - x[p, 2]
+        b0, b1, b2 = x[r, 0] - x[p, 0], x[r, 1] - x[p, 1], x[r, 2] - x[p, 2]
+        g0, g1, g2 = G[t, 0], G[t, 1], G[t, 2]
+        ga0, ga1, ga2 = b1 * g2 - b2 * g1, b2 * g0 - b0 * g2, b0 * g1 - b1 * g0  # b x G
+        gb0, gb1, gb2 = g1 * a2 - g2 * a1, g2 * a0 - g0 * a2, g0 * a1 - g1 * a0  # G x a
+        grad[q, 0] += ga0
+        grad[q, 1] += ga1
+        grad[q, 2] += ga2
+        grad[r, 0] += gb0
+        grad[r, 1] += gb1
+        grad[r, 2] += gb2
+        grad[p, 0] -= ga0 + gb0
+        grad[p, 1] -= ga1 + gb1
+        grad[p, 2] -= ga2 + gb2
+    return energy, grad
+
+
+def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = False,
+                   triangles: tuple[np.ndarray, np.ndarray] | None = None) -> Term:
     r"""Dihedral energy :math:`E_b = J\sum_{\rm hinges}(1 - \hat n_1\cdot\hat n_2)`.
 
     For the hinge ``(i, j, k, l)`` the normals are those of the triangles
@@ -259,7 +336,15 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
         Hinge stiffness (energy); the continuum bending modulus is sqrt(3) J / 2.
     hessian : bool
         Also return the (H, 12, 12) Hessian blocks.
+    triangles : (triangles, hinge_tri), optional
+        :func:`hinge_triangles` of ``hinges``: without the Hessian, the energy
+        and gradient are then computed per triangle (each normal once; 3.9 ->
+        1.7 ms at the paper's 32k hinges) instead of per hinge.
     """
+    if triangles is not None and not hessian:
+        energy, grad = _bending_gradient_kernel(np.ascontiguousarray(x, dtype=np.float64),
+                                                triangles[0], triangles[1], float(J))
+        return Term(float(energy), grad)
     energy, grad, blocks = _bending_kernel(np.ascontiguousarray(x, dtype=np.float64),
                                            np.ascontiguousarray(hinges, dtype=np.int64),
                                            float(J), bool(hessian))

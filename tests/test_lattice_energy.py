@@ -7,7 +7,13 @@ from scipy.spatial.transform import Rotation
 
 import lattice
 from dcone.assembly import BlockAssembler
-from lattice.energy import bending_energy, push_potential, rim_potential, stretching_energy
+from lattice.energy import (
+    bending_energy,
+    hinge_triangles,
+    push_potential,
+    rim_potential,
+    stretching_energy,
+)
 
 LAT = lattice.hexagon(3)
 
@@ -124,3 +130,22 @@ def test_block_assembly_equals_a_coo_sum(d):
     assert A.has_canonical_format
     assert abs(A - ref).max() <= 1e-14
     assert A.nnz == ref.nnz  # no more entries than the connectivity couples
+
+
+def test_bending_through_the_triangles_equals_the_hinge_kernel():
+    # the gradient-only path (each triangle's normal once) against the
+    # per-hinge kernel, on curved noisy states and a larger lattice
+    lat = lattice.hexagon(6)
+    tri = hinge_triangles(lat.hinges)
+    # every hinge's two triangles are mesh triangles (same orientation)
+    mesh = {tuple(np.roll(t, -int(np.argmin(t)))) for t in lat.triangles}
+    assert {tuple(t) for t in tri[0]} <= mesh
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x = lat.points.copy()
+        x[:, 2] = 0.2 * np.sin(0.5 * x[:, 0]) * np.cos(0.3 * x[:, 1])
+        x += 0.1 * rng.standard_normal(x.shape)
+        ref = bending_energy(x, lat.hinges, 0.7)
+        got = bending_energy(x, lat.hinges, 0.7, triangles=tri)
+        assert got.energy == pytest.approx(ref.energy, rel=1e-13)
+        assert np.abs(got.gradient - ref.gradient).max() <= 1e-13 * np.abs(ref.gradient).max()
