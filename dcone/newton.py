@@ -39,6 +39,25 @@ STATUS_MESSAGES = {
 # relative resolution of an energy summed over many element terms: below it the
 # Newton line search compares gradients, not energies (see the line search)
 RESOLUTION = 1e-8
+# successive Newton steps this parallel (cosine) count as one slide (see ``slide``)
+SLIDE_COS = 0.99
+
+
+def _extend(fun, x, p, f1, g1, big, max_step):
+    """Double the accepted full step ``p`` while the energy keeps falling.
+
+    Returns ``(t, f, g, evaluations)`` with ``t >= 1`` the longest step
+    ``t p`` tried with ``t * big <= max_step`` (``big`` = max |p|) whose energy
+    was below the previous one's.
+    """
+    t, f, g, n = 1.0, f1, g1, 0
+    while 2.0 * t * big <= max_step:
+        fe, ge = fun(x + 2.0 * t * p, 1)
+        n += 1
+        if not (np.isfinite(fe) and np.all(np.isfinite(ge)) and fe < f - 1e-13 * (abs(f) + 1.0)):
+            break
+        t, f, g = 2.0 * t, fe, ge
+    return t, f, g, n
 
 
 def newton_minimize(
@@ -58,6 +77,7 @@ def newton_minimize(
     solver: SymmetricSolver | None = None,
     callback: Callable | None = None,
     gtol_floor: float = 0.0,
+    slide: bool = True,
 ) -> OptimizeResult:
     """Minimise ``fun`` by a shifted Newton method.
 
@@ -107,6 +127,15 @@ def newton_minimize(
         Factorisation workspace to use (and keep): a caller minimising a
         sequence of problems on one sparsity pattern passes the same one, so
         the symbolic analysis is done once (``backend`` is then ignored).
+    slide : bool
+        When a full Newton step is parallel to the previous one (cosine above
+        ``SLIDE_COS``), extend it -- 2, 4, 8 ... times, within ``max_step`` --
+        while the energy keeps falling. Found on the paper's lattice d-cone: the
+        fold's slide to its equilibrium azimuth is a tilted, corrugated valley
+        where 55 successive Newton steps (no chord steps) had the same
+        direction (cosine 1.000) and about the same length, the energy along
+        each still falling to ~3x the step: 65 -> 48 Newton steps; a quartic
+        valley's Newton steps go a third of the way, extended ones two thirds.
     callback : callable, optional
         ``callback(info)`` after each iteration with a dict (``iteration``,
         ``energy``, ``gradient_norm``, ``shift``, ``step``); returning True stops.
@@ -116,12 +145,14 @@ def newton_minimize(
     OptimizeResult
         ``x``, ``fun``, ``jac``, ``success``, ``status``, ``message``, ``nit``,
         ``nfev``, ``njev``, ``nhev``, ``nfact``, ``nchord`` (chord steps),
+        ``nslide`` (Newton steps extended by ``slide``),
         ``gradient_norm``,
         ``lowest_eigenvalues`` (or None), ``escapes``, ``backend``.
     """
     x = np.array(x0, dtype=float)
     n = x.size
-    nfev = njev = nhev = nfact = nchord = 0
+    nfev = njev = nhev = nfact = nchord = nslide = 0
+    p_prev = None
     escapes = 0
     mu_last = 0.0
     eigvals = None
@@ -221,6 +252,7 @@ def newton_minimize(
             big = np.max(np.abs(p))
             if big > max_step:
                 p *= max_step / big
+            big_p = min(big, max_step)
             slope = float(g @ p)
             alpha = 1.0
             for _ in range(40):
@@ -264,8 +296,21 @@ def newton_minimize(
             if status != 4:
                 status, detail = 3, f" at iteration {it}"
             break
-        x = xt
         mu_last = mu if alpha == 1.0 else max(mu, mu_min)
+        step = alpha * p
+        if slide and alpha == 1.0 and p_prev is not None and \
+                float(p @ p_prev) > SLIDE_COS * float(np.linalg.norm(p) * np.linalg.norm(p_prev)):
+            # the Newton steps keep one direction (a slide along a soft valley
+            # that softens ahead: the local curvature fixes the step length, not
+            # the distance still to go): follow it, doubling, while f falls
+            t, ft, gt, n_ext = _extend(fun, x, p, ft, gt, big_p, max_step)
+            nfev += n_ext
+            njev += n_ext
+            if t > 1.0:
+                xt, step = x + t * p, t * p
+                nslide += 1
+        p_prev = p.copy()
+        x = xt
         it += 1
         if callback is not None:
             info = dict(iteration=it, energy=float(ft), gradient_norm=float(np.max(np.abs(gt))),
@@ -277,7 +322,7 @@ def newton_minimize(
         # chord steps: reuse the factorisation while a backtracked step descends
         chord_f, chord_g = ft, gt
         pairs = SecantPairs(chord_memory if max_chord else 0)  # memory 0: plain chords
-        pairs.push(alpha * p, gt - g)
+        pairs.push(step, gt - g)
         for _ in range(max_chord):
             gn_c = float(np.max(np.abs(chord_g)))
             if gn_c <= gtol:
@@ -328,6 +373,7 @@ def newton_minimize(
         nhev=nhev,
         nfact=nfact,
         nchord=nchord,
+        nslide=nslide,
         gradient_norm=gnorm,
         lowest_eigenvalues=None if eigvals is None else [float(v) for v in eigvals],
         escapes=escapes,

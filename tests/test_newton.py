@@ -179,3 +179,23 @@ def test_a_resolvable_rise_is_still_refused():
     assert not res.success and res.status == 3
     assert res.message == "line search cannot descend at iteration 28"
     assert res.gradient_norm == pytest.approx(1e-5, rel=1e-6)
+
+
+def test_a_slide_along_one_direction_is_followed():
+    # f = sum x^4 + 1e-6 |x|^2: Newton's steps all point at 0 and go a third of
+    # the way (the quartic softens ahead); doubling the parallel ones takes them
+    # two thirds of the way: far fewer iterations, the same minimum
+    def fun(x, order=1):
+        f = float(np.sum(x**4) + 1e-6 * x @ x)
+        g = 4 * x**3 + 2e-6 * x
+        if order < 2:
+            return f, g
+        return f, g, sp.diags(12 * x**2 + 2e-6, format="csr")
+
+    x0 = np.array([1.0, 0.5])
+    plain = newton_minimize(fun, x0, gtol=1e-10, max_chord=0, slide=False, eig_check=False)
+    slid = newton_minimize(fun, x0, gtol=1e-10, max_chord=0, eig_check=False)
+    assert plain.success and slid.success
+    assert plain.nslide == 0 and slid.nslide > 0
+    assert slid.nit <= 0.6 * plain.nit
+    assert np.abs(slid.x).max() < 1e-3 and np.abs(plain.x).max() < 1e-3
