@@ -41,17 +41,18 @@ STATUS_MESSAGES = {
 RESOLUTION = 1e-8
 # successive Newton steps this parallel (cosine) count as one slide (see ``slide``)
 SLIDE_COS = 0.99
+MAX_SLIDE = 64.0  # and extended at most this many times
 
 
 def _extend(fun, x, p, f1, g1, big, max_step):
     """Double the accepted full step ``p`` while the energy keeps falling.
 
     Returns ``(t, f, g, evaluations)`` with ``t >= 1`` the longest step
-    ``t p`` tried with ``t * big <= max_step`` (``big`` = max |p|) whose energy
-    was below the previous one's.
+    ``t p`` tried with ``t * big <= max_step`` (``big`` = max |p|) and
+    ``t <= MAX_SLIDE`` whose energy was below the previous one's.
     """
     t, f, g, n = 1.0, f1, g1, 0
-    while 2.0 * t * big <= max_step:
+    while 2.0 * t * big <= max_step and t < MAX_SLIDE:
         fe, ge = fun(x + 2.0 * t * p, 1)
         n += 1
         if not (np.isfinite(fe) and np.all(np.isfinite(ge)) and fe < f - 1e-13 * (abs(f) + 1.0)):
@@ -314,7 +315,7 @@ def newton_minimize(
         it += 1
         if callback is not None:
             info = dict(iteration=it, energy=float(ft), gradient_norm=float(np.max(np.abs(gt))),
-                        shift=mu, step=float(alpha * np.max(np.abs(p))), alpha=alpha, x=x)
+                        shift=mu, step=float(np.max(np.abs(step))), alpha=alpha, x=x)
             if callback(info):
                 status = 5
                 f, g = ft, gt
