@@ -211,7 +211,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
             deflection=None if eps is None else fraction * (eps * R if R is not None else eps),
             rim_radius=R, rim_height=0.0, rim_stiffness=k_rim,
             element=scene.plate_element())
-        new = FvKPlate(lmesh, model)
+        # a load step on the same mesh shares the plate's tabulated data
+        new = plate.with_push(model) if same_mesh else FvKPlate(lmesh, model)
         starts = []  # the first level's d-cone starts, when more than one
         widths = [None]
         if plate is not None:

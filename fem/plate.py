@@ -177,12 +177,8 @@ class FvKPlate:
             np.asarray(self.basis.get_dofs(np.flatnonzero(edges_in))
                        .facet.get("u_n^2", np.zeros(0, dtype=np.int64)),
                        dtype=np.int64).ravel()])
-        # force mode: the push as a load vector, F at the centre's vertex value
-        # (the vertex value dof is the point value in both elements) or spread over the disk
-        self._push_load = None
-        if model.force:
-            self._push_load = self._pad_load(inside, model.force) if mesh.push_radius > 0 \
-                else np.bincount([self.centre_w], [model.force], minlength=self.N)
+        self._push_inside = inside
+        self._push_load = self._push_load_of(model.force)
         self.rim_basis = None
         if model.rim_radius is not None and len(mesh.rim_edges) and model.rim_stiffness > 0:
             # the same element instance: its per-mesh basis data is set up once
@@ -201,6 +197,44 @@ class FvKPlate:
         self.fast = FvKAssembler(self.basis, model.young_2d, model.poisson, model.bending,
                                  model.kappa_g, model.pressure, mask,
                                  extra=() if self.rim is None else [self.rim.connectivity])
+
+    def with_push(self, model: PlateModel) -> FvKPlate:
+        """This plate under another push of the same kind (a load step).
+
+        ``model`` may differ from :attr:`model` in ``deflection`` or ``force``
+        only, and not in which of the two is given (that changes the fixed
+        dofs); everything tabulated -- bases, the assembler's pattern and
+        constant blocks, the rim's basis values -- is shared, only the push's
+        load vector is rebuilt.
+
+        Raises
+        ------
+        ValueError
+            When ``model`` differs in anything else.
+        """
+        import copy
+        from dataclasses import asdict
+
+        old, new = asdict(self.model), asdict(model)
+        changed = sorted(k for k in old if old[k] != new[k])
+        if not set(changed) <= {"deflection", "force"} or \
+                (old["deflection"] is None) != (new["deflection"] is None) or \
+                (old["force"] is None) != (new["force"] is None):
+            raise ValueError(f"with_push changes the push's size only, not {changed}")
+        plate = copy.copy(self)
+        plate.model = model
+        plate._push_load = self._push_load_of(model.force)
+        return plate
+
+    def _push_load_of(self, force: float | None) -> np.ndarray | None:
+        """Force mode: the push as a load vector, F at the centre's vertex value
+        (the vertex value dof is the point value in both elements) or spread
+        over the push disk; None in deflection mode."""
+        if not force:
+            return None
+        if self.mesh.push_radius > 0:
+            return self._pad_load(self._push_inside, force)
+        return np.bincount([self.centre_w], [force], minlength=self.N)
 
     def _pad_load(self, inside: np.ndarray, force: float) -> np.ndarray:
         """Load vector (N,) of a uniform pressure of resultant F on the push disk.

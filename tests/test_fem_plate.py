@@ -217,3 +217,29 @@ def test_meshing_leaves_sigpipe_ignored():
     assert ignored()
     sheet_mesh("disk", 1.0, None, 0.5)
     assert ignored()
+
+
+@pytest.mark.parametrize("push", ["deflection", "force"])
+def test_a_load_step_shares_the_plate_and_equals_a_fresh_one(push):
+    # FvKPlate.with_push (load steps on one mesh) against a plate built anew
+    from dataclasses import replace
+
+    from fem.plate import FvKPlate
+
+    mesh = sheet_mesh("disk", R, 0.6, 0.2, push_radius=0.1)
+    model = PlateModel(young_2d=3.0, poisson=NU, bending=0.01, edge_bending="free",
+                       edge_inplane="free", rim_radius=0.6, rim_stiffness=50.0,
+                       element="p3-argyris", **{push: 0.02})
+    plate = FvKPlate(mesh, model)
+    stepped = plate.with_push(replace(model, **{push: 0.05}))
+    fresh = FvKPlate(mesh, replace(model, **{push: 0.05}))
+    x = fresh.hold_push(0.01 * np.random.default_rng(4).standard_normal(fresh.N))
+    assert np.array_equal(stepped.hold_push(x), fresh.hold_push(x))
+    assert np.array_equal(stepped.free, fresh.free)
+    assert sum(stepped.energy_terms(x).values()) == pytest.approx(
+        sum(fresh.energy_terms(x).values()), rel=1e-13)
+    assert np.abs(stepped.gradient(x) - fresh.gradient(x)).max() <= 1e-13
+    assert stepped.fast is plate.fast and plate.model.__dict__[push] == 0.02
+    with pytest.raises(ValueError, match=r"with_push changes the push's size only, "
+                                         r"not \['bending'\]"):
+        plate.with_push(replace(model, bending=0.02))
