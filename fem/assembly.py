@@ -89,6 +89,19 @@ class FvKAssembler:
         return self.c * out
 
     def fields(self, x):
+        """Element values of x, grad w, the strain E and the stress N at the
+        quadrature points; kept for the last x (a Newton evaluation asks for
+        energy, gradient and tangent at one state: one computation, not three)."""
+        last = getattr(self, "_last", None)
+        if last is not None and np.array_equal(last[0], x):
+            return last[1]
+        out = self._fields(x)
+        for a in out:
+            a.flags.writeable = False  # shared by the callers: read only
+        self._last = (np.array(x, copy=True), out)
+        return out
+
+    def _fields(self, x):
         xe = x[self.dofs]
         xu, xw = xe[self.iu], xe[self.iw]
         gU = np.einsum("iabeq,ie->abeq", self.GU, xu)
