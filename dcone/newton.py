@@ -198,15 +198,18 @@ def newton_minimize(
                 status = 6
                 detail = f" (lowest eigenvalue {eigvals[0]:.3e} after {escapes} escapes)"
                 break
-            # leave the saddle along the most negative mode
+            # leave the saddle along the most negative mode: by a descent the
+            # energy resolves (RESOLUTION |f|, as in the line search); a saddle
+            # shallower than that cannot be told from a minimum by the energy
             v = eigvecs[:, 0]
             t = min(max_step, 1.0) / max(np.max(np.abs(v)), 1e-300)
             moved = False
+            resolved = RESOLUTION * abs(f)
             while t * np.max(np.abs(v)) > 1e-8:
                 for sgn in (1.0, -1.0):
                     ft = fun(x + sgn * t * v, 1)[0]
                     nfev += 1
-                    if np.isfinite(ft) and ft < f - 0.25 * abs(eigvals[0]) * t * t:
+                    if np.isfinite(ft) and ft < f - max(0.25 * abs(eigvals[0]) * t * t, resolved):
                         x = x + sgn * t * v
                         moved = True
                         break
@@ -216,8 +219,9 @@ def newton_minimize(
             escapes += 1
             it += 1
             if not moved:
-                status = 6
-                detail = f" (lowest eigenvalue {eigvals[0]:.3e}; no descent along its mode)"
+                status = 0
+                detail = (f" to within the energy's resolution (lowest eigenvalue "
+                          f"{eigvals[0]:.3e}, but no descent of {RESOLUTION:g} |f| along its mode)")
                 break
             eigvals = None
             continue

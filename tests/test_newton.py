@@ -86,6 +86,35 @@ def test_a_saddle_that_may_not_be_escaped_is_not_converged():
                            "(lowest eigenvalue -2.000e+00 after 0 escapes)")
 
 
+def _shallow_saddle(eps):
+    # f = 1 + x0^2 - eps x1^2 + x1^4: a saddle at 0 of depth eps^2 / 4 below
+    # the minima at x1 = +-sqrt(eps / 2)
+    def fun(x, order=1):
+        f = float(1.0 + x[0] ** 2 - eps * x[1] ** 2 + x[1] ** 4)
+        g = np.array([2 * x[0], -2 * eps * x[1] + 4 * x[1] ** 3])
+        if order < 2:
+            return f, g
+        return f, g, sp.csr_matrix(np.diag([2.0, -2 * eps + 12 * x[1] ** 2]))
+
+    return fun
+
+
+def test_a_saddle_shallower_than_the_energy_resolves_counts_as_converged():
+    # depth 2.5e-11 against the energy's resolution 1e-8 |f|: no step along the
+    # mode lowers f by a resolvable amount, so it is a minimum to within that
+    # (found on the full-sheet Argyris d-cone: lowest eigenvalue -1.2e-9, five
+    # "escapes" each taken on a 3e-12 drop, then status 6)
+    res = newton_minimize(_shallow_saddle(1e-5), np.zeros(2), gtol=1e-12, n_eig=1)
+    assert res.success and res.escapes == 1 and np.array_equal(res.x, np.zeros(2))
+    assert res.message == ("converged: ||g||_inf <= gtol at a minimum to within the energy's "
+                           "resolution (lowest eigenvalue -2.000e-05, but no descent of 1e-08 "
+                           "|f| along its mode)")
+    # depth 2.5e-7: resolvable, escaped to a true minimum
+    res = newton_minimize(_shallow_saddle(1e-3), np.zeros(2), gtol=1e-12, n_eig=1)
+    assert res.success and res.escapes >= 1
+    assert abs(res.x[1]) == pytest.approx(np.sqrt(5e-4), rel=1e-6)
+
+
 @pytest.mark.parametrize("backend", ["pardiso", "cholmod"])
 def test_lowest_eigenvalues_find_a_deep_negative_one_beside_soft_modes(backend):
     """A saddle whose negative eigenvalue (-1e-2) lies far below a cluster of
