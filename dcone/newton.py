@@ -8,7 +8,10 @@ that makes the matrix positive definite -- detected from the inertia of the
 factorisation -- then backtracks along ``p`` (Armijo), with every component of
 the step capped at ``max_step``. At ``||g||_inf <= gtol`` it computes the
 lowest Hessian eigenvalues; a negative one (below ``-eig_tol``) means a saddle,
-which it leaves along the eigenvector and then descends again.
+which it leaves along the eigenvector and then descends again (a saddle
+shallower than the energy resolves counts as converged, said in the message).
+Full Newton steps parallel to the previous one are extended while the energy
+falls (``slide``).
 """
 
 from __future__ import annotations
@@ -132,8 +135,8 @@ def newton_minimize(
         When a full Newton step is parallel to the previous one (cosine above
         ``SLIDE_COS``), extend it -- 2, 4, 8 ... times, within ``max_step`` --
         while the energy keeps falling. Found on the paper's lattice d-cone: the
-        fold's slide to its equilibrium azimuth is a tilted, corrugated valley
-        where 55 successive Newton steps (no chord steps) had the same
+        fold's slide to its equilibrium azimuth is a soft valley that softens
+        ahead, where 55 successive Newton steps (no chord steps) had the same
         direction (cosine 1.000) and about the same length, the energy along
         each still falling to ~3x the step: 65 -> 48 Newton steps; a quartic
         valley's Newton steps go a third of the way, extended ones two thirds.
