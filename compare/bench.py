@@ -456,24 +456,22 @@ def fem_dcone_errors(datasets):
         ``{key: dict(reference, floor, scale, series=[(element, wall, error), ...])}``
     """
     out = {}
+    converged = [[r for r in d["runs"] if r.get("converged")] for d in datasets]
     for key, _ in FEM_DCONE_PANELS:
         ref = floor = None
-        base = None
-        for d in datasets:
+        base = 0
+        for i, d in enumerate(datasets):
             lim = d.get("richardson", {}).get(key)
             if lim and lim.get("richardson") is not None:
-                ref, floor, base = lim["richardson"], lim.get("floor"), d
+                ref, floor, base = lim["richardson"], lim.get("floor"), i
                 break
-        if base is None:
-            base = datasets[0]
-            ok = [r for r in base["runs"] if r.get("converged")]
-            ref = _fem_dcone_value(ok[-1], key)
-        fin = [r for r in base["runs"] if r.get("converged")][-1]
+        fin = converged[base][-1]  # the reference dataset's finest converged size
+        if ref is None:
+            ref = _fem_dcone_value(fin, key)
         scale = abs(ref) if key in ("energy", "push_force") else \
             abs(fin["bands"][key.split(".")[0]]["int_abs_K"])
         series = []
-        for d in datasets:
-            ok = [r for r in d["runs"] if r.get("converged")]
+        for d, ok in zip(datasets, converged, strict=True):
             series.append((d.get("element", "?"), [r["wall_seconds"] for r in ok],
                            [abs(_fem_dcone_value(r, key) - ref) / scale for r in ok]))
         out[key] = dict(reference=ref, floor=floor, scale=scale, series=series)
