@@ -189,16 +189,12 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         ratio = level / fs.mesh_size
         rim_len = (fs.rim_size or fs.mesh_size / 3) * ratio
         t0 = time.perf_counter()
-        same_mesh = i > 0 and stages[i - 1][0] == level
-        if same_mesh:
-            pass  # a load step on the mesh it already has
-        elif mesh is None or level != fs.mesh_size:
-            lmesh = sheet_mesh(scene.sheet.shape, float(scene.sheet.size), R, level,
-                               rim_len, core_size(scene, level), half=mirror,
-                               push_radius=scene.push_radius(),
-                               core_grading=fs.core_grading)
-        else:
-            lmesh = mesh
+        same_mesh = i > 0 and stages[i - 1][0] == level  # a load step keeps its mesh
+        if not same_mesh:
+            lmesh = mesh if mesh is not None and level == fs.mesh_size else sheet_mesh(
+                scene.sheet.shape, float(scene.sheet.size), R, level, rim_len,
+                core_size(scene, level), half=mirror, push_radius=scene.push_radius(),
+                core_grading=fs.core_grading)
         k_rim = 0.0
         if R is not None:
             # penalty rule: 1e4 x the bending stiffness of one rim element, D / l^3

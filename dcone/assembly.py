@@ -38,7 +38,8 @@ def _pair_pattern(rows, cols, n_vertices):  # pragma: no cover - compiled
 
     Two stable counting sorts (by column, then by row: a radix sort), then one
     pass that merges duplicates: O(K + n) for K pairs, against a global sort of
-    K int64 keys (10M pairs of an 80k-dof Argyris plate: ~0.4 s against 1.5 s).
+    K int64 keys (10M pairs of an 80k-dof Argyris plate: 0.85 s against
+    ``np.unique``'s 1.46 s; the whole pattern build 2.8 -> 1.4 s).
 
     Returns ``vptr`` (n_vertices + 1,), ``vcol`` (unique pairs,), ``vslot`` (K,).
     """
@@ -111,11 +112,11 @@ class BlockAssembler:
         # the pattern over all dofs, in CSR order: vertex row p, dof i, then its
         # neighbours q ascending, dof j; dof row (p, i) starts at
         # d^2 vptr[p] + i d deg[p], and (q, j) sits d (slot(p, q) - vptr[p]) + j into it
-        row_start = d * d * vptr[:-1, None] + np.arange(d)[None, :] * (d * deg)[:, None]
         if d == 1:  # one dof per vertex: the vertex pattern is the pattern
             rows = np.repeat(np.arange(n_vertices), deg)
             cols = vcol
         else:
+            row_start = d * d * vptr[:-1, None] + np.arange(d)[None, :] * (d * deg)[:, None]
             pos = np.arange(d * d * nv)
             vp = np.repeat(np.arange(n_vertices), d * d * deg)
             local = pos - d * d * vptr[vp]

@@ -47,6 +47,10 @@ SLIDE_COS = 0.99
 MAX_SLIDE = 64.0  # and extended at most this many times
 
 
+def _finite(val, grad) -> bool:
+    return bool(np.isfinite(val) and np.all(np.isfinite(grad)))
+
+
 def _extend(fun, x, p, f1, g1, big, max_step):
     """Double the accepted full step ``p`` while the energy keeps falling.
 
@@ -58,7 +62,7 @@ def _extend(fun, x, p, f1, g1, big, max_step):
     while 2.0 * t * big <= max_step and t < MAX_SLIDE:
         fe, ge = fun(x + 2.0 * t * p, 1)
         n += 1
-        if not (np.isfinite(fe) and np.all(np.isfinite(ge)) and fe < f - 1e-13 * (abs(f) + 1.0)):
+        if not (_finite(fe, ge) and fe < f - 1e-13 * (abs(f) + 1.0)):
             break
         t, f, g = 2.0 * t, fe, ge
     return t, f, g, n
@@ -169,15 +173,12 @@ def newton_minimize(
     if solver is None:
         solver = SymmetricSolver(backend)
 
-    def finite(val, grad):
-        return np.isfinite(val) and np.all(np.isfinite(grad))
-
     while it < maxiter:
         f, g, H = fun(x, 2)
         nfev += 1
         njev += 1
         nhev += 1
-        if not finite(f, g):
+        if not _finite(f, g):
             status, detail = 2, f" at iteration {it}"
             break
         gnorm = float(np.max(np.abs(g))) if n else 0.0
@@ -260,7 +261,6 @@ def newton_minimize(
             big = np.max(np.abs(p))
             if big > max_step:
                 p *= max_step / big
-            big_p = min(big, max_step)
             slope = float(g @ p)
             alpha = 1.0
             for _ in range(40):
@@ -270,7 +270,7 @@ def newton_minimize(
                 ft, gt = fun(xt, 1)
                 nfev += 1
                 njev += 1
-                if finite(ft, gt):
+                if _finite(ft, gt):
                     slack = 1e-13 * (abs(f) + 1.0)
                     if ft <= f + 1e-4 * alpha * slope + slack:
                         accepted = True
@@ -311,7 +311,7 @@ def newton_minimize(
             # the Newton steps keep one direction (a slide along a soft valley
             # that softens ahead: the local curvature fixes the step length, not
             # the distance still to go): follow it, doubling, while f falls
-            t, ft, gt, n_ext = _extend(fun, x, p, ft, gt, big_p, max_step)
+            t, ft, gt, n_ext = _extend(fun, x, p, ft, gt, float(np.max(np.abs(p))), max_step)
             nfev += n_ext
             njev += n_ext
             if t > 1.0:
@@ -351,7 +351,7 @@ def newton_minimize(
                 fc, gc = fun(x + t * pc, 1)
                 nfev += 1
                 njev += 1
-                if finite(fc, gc) and fc <= chord_f + 1e-4 * t * slope + slack:
+                if _finite(fc, gc) and fc <= chord_f + 1e-4 * t * slope + slack:
                     step = t * pc
                     break
             if step is None:

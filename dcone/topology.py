@@ -28,7 +28,7 @@ def edges_from_triangles(triangles: np.ndarray) -> np.ndarray:
     return np.unique(e, axis=0)
 
 
-def hinges_from_triangles(triangles: np.ndarray) -> np.ndarray:
+def hinges_from_triangles(triangles: np.ndarray, return_triangles: bool = False):
     """Pairs of triangles that share an edge (the bending hinges).
 
     The triangles must be consistently oriented, so that a shared edge appears
@@ -37,13 +37,18 @@ def hinges_from_triangles(triangles: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     triangles : (M, 3) int array
+    return_triangles : bool
+        Also return the rows of ``triangles`` the two triangles of each hinge are.
 
     Returns
     -------
     hinges : (H, 4) int array
         ``(i, j, k, l)``: the shared edge ``(i, j)``, the third vertex ``k`` of the
         triangle ``(i, j, k)`` and the third vertex ``l`` of ``(j, i, l)``; both
-        triangles keep the mesh orientation.
+        triangles keep the mesh orientation (each is a cyclic rotation of its
+        row of ``triangles``, so it has the same oriented normal).
+    hinge_triangles : (H, 2) int array
+        With ``return_triangles``: the rows of ``(i, j, k)`` and ``(j, i, l)``.
 
     Raises
     ------
@@ -68,7 +73,11 @@ def hinges_from_triangles(triangles: np.ndarray) -> np.ndarray:
     has = key[partner] == rev
     # keep each interior edge once: the directed copy with a < b
     sel = has & (a < b)
-    return np.stack([a[sel], b[sel], c[sel], c[partner[sel]]], axis=1)
+    hinges = np.stack([a[sel], b[sel], c[sel], c[partner[sel]]], axis=1)
+    if not return_triangles:
+        return hinges
+    # directed edge e belongs to triangle e mod m (the three blocks above)
+    return hinges, np.stack([np.flatnonzero(sel) % m, partner[sel] % m], axis=1)
 
 
 def boundary_edges(triangles: np.ndarray) -> np.ndarray:

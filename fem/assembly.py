@@ -73,9 +73,11 @@ class FvKAssembler:
                     for b in range(2)] for a in range(2)]
         self.order = np.concatenate([self.iu, self.iw])
         self.N = basis.N
-        self._grad_dofs = self.dofs[self.order].ravel()  # (u, w) rows, as gradient stacks them
+        ordered = self.dofs[self.order]  # (u, w) rows: the gradient's and the blocks' order
+        self._grad_dofs = ordered.ravel()
         self.n_extra = len(extra)
-        self.assembler = BlockAssembler([self.dofs[self.order].T, *extra], basis.N, 1, free)
+        self.assembler = BlockAssembler([ordered.T, *extra], basis.N, 1, free)
+        self._last = None  # (x, fields(x)) of the last state
 
     def _stress(self, e):
         tr = e[..., 0, 0, :, :] + e[..., 1, 1, :, :] if e.ndim == 5 else e[0, 0] + e[1, 1]
@@ -92,9 +94,8 @@ class FvKAssembler:
         """Element values of x, grad w, the strain E and the stress N at the
         quadrature points; kept for the last x (a Newton evaluation asks for
         energy, gradient and tangent at one state: one computation, not three)."""
-        last = getattr(self, "_last", None)
-        if last is not None and np.array_equal(last[0], x):
-            return last[1]
+        if self._last is not None and np.array_equal(self._last[0], x):
+            return self._last[1]
         out = self._fields(x)
         for a in out:
             a.flags.writeable = False  # shared by the callers: read only

@@ -26,13 +26,7 @@ from dcone.assembly import BlockAssembler
 from dcone.geometry import developable_cone
 from dcone.linalg import SymmetricSolver
 from dcone.newton import newton_minimize
-from lattice.energy import (
-    bending_energy,
-    hinge_triangles,
-    push_potential,
-    rim_potential,
-    stretching_energy,
-)
+from lattice.energy import bending_energy, push_potential, rim_potential, stretching_energy
 from lattice.mesh import Lattice
 
 METHODS = ("newton", "cg", "lbfgs")
@@ -115,7 +109,6 @@ class DconeEnergy:
             conn.append(np.array([[self.lattice.centre]]))
         if self.assembler is None or not np.array_equal(self.assembler.free, self.free):
             self.assembler = BlockAssembler(conn, n, 3, self.free)
-        self._triangles = hinge_triangles(self.lattice.hinges)  # for the gradient-only path
 
     def positions(self, u: np.ndarray, base: np.ndarray) -> np.ndarray:
         """Full (N, 3) positions from the free vector ``u``; fixed dofs from ``base``."""
@@ -127,7 +120,8 @@ class DconeEnergy:
         lat = self.lattice
         out = dict(
             stretch=stretching_energy(x, lat.edges, self.k, self.a, hessian),
-            bend=bending_energy(x, lat.hinges, self.J, hessian, self._triangles),
+            bend=bending_energy(x, lat.hinges, self.J, hessian,
+                                (lat.triangles, lat.hinge_triangles)),
             rim=rim_potential(x, self.R, self.C_p, hessian),
         )
         if self.force is not None:

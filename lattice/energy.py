@@ -236,34 +236,6 @@ def _bending_kernel(x, hinges, J, want_blocks):  # pragma: no cover - compiled
     return energy, grad, blocks
 
 
-def hinge_triangles(hinges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The hinges' triangles once each, and each hinge's two of them.
-
-    Hinge ``(i, j, k, l)`` has the triangles ``(i, j, k)`` and ``(j, i, l)``,
-    both with the mesh orientation, so their normals are the triangles' own
-    oriented normals; a triangle is identified by its cyclic rotation with the
-    smallest vertex first (which keeps the orientation).
-
-    Returns
-    -------
-    triangles : (T, 3) int array
-    hinge_tri : (H, 2) int array
-        Rows of ``triangles`` of each hinge's first and second triangle.
-    """
-    h = np.asarray(hinges, dtype=np.int64)
-    t = np.concatenate([h[:, [0, 1, 2]], h[:, [1, 0, 3]]])  # (2H, 3)
-    shift = np.argmin(t, axis=1)
-    rot = np.stack([t[np.arange(len(t)), (shift + c) % 3] for c in range(3)], axis=1)
-    n = int(h.max()) + 1 if len(h) else 1
-    if n < 2**20:  # one int64 key per triangle (n^3 < 2^60)
-        keys = (rot[:, 0] * n + rot[:, 1]) * n + rot[:, 2]
-        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-        triangles = rot[first]
-    else:
-        triangles, inverse = np.unique(rot, axis=0, return_inverse=True)
-    return triangles, inverse.reshape(2, -1).T.copy()
-
-
 @njit(cache=True, error_model="numpy")
 def _bending_gradient_kernel(x, triangles, hinge_tri, J):  # pragma: no cover - compiled
     """Energy and gradient (N, 3) of J sum (1 - n1.n2) through the triangles.
@@ -336,14 +308,17 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
         Hinge stiffness (energy); the continuum bending modulus is sqrt(3) J / 2.
     hessian : bool
         Also return the (H, 12, 12) Hessian blocks.
-    triangles : (triangles, hinge_tri), optional
-        :func:`hinge_triangles` of ``hinges``: without the Hessian, the energy
-        and gradient are then computed per triangle (each normal once; 3.9 ->
-        1.7 ms at the paper's 32k hinges) instead of per hinge.
+    triangles : (triangles (M, 3), hinge_triangles (H, 2)), optional
+        The mesh's triangles and the rows of each hinge's two
+        (:func:`dcone.topology.hinges_from_triangles` with ``return_triangles``;
+        ``Lattice.triangles``, ``Lattice.hinge_triangles``): without the
+        Hessian, the energy and gradient are then computed per triangle (each
+        normal once; 3.9 -> 1.7 ms at the paper's 32k hinges) instead of per hinge.
     """
     if triangles is not None and not hessian:
+        tri, hinge_tri = (np.ascontiguousarray(t, dtype=np.int64) for t in triangles)
         energy, grad = _bending_gradient_kernel(np.ascontiguousarray(x, dtype=np.float64),
-                                                triangles[0], triangles[1], float(J))
+                                                tri, hinge_tri, float(J))
         return Term(float(energy), grad)
     energy, grad, blocks = _bending_kernel(np.ascontiguousarray(x, dtype=np.float64),
                                            np.ascontiguousarray(hinges, dtype=np.int64),

@@ -23,6 +23,8 @@ class Lattice:
         Springs, each once.
     hinges : (H, 4) int array
         Bending hinges ``(i, j, k, l)`` (see :func:`dcone.topology.hinges_from_triangles`).
+    hinge_triangles : (H, 2) int array
+        Rows of ``triangles`` of each hinge's two triangles.
     boundary : (N,) bool array
         Vertices on the free edge.
     centre : int
@@ -42,6 +44,7 @@ class Lattice:
     side: int
     spacing: float = 1.0
     axial: np.ndarray = field(repr=False, default=None)
+    hinge_triangles: np.ndarray = field(repr=False, default=None)
 
     @property
     def n_vertices(self) -> int:
@@ -97,11 +100,13 @@ def hexagon(side: int, spacing: float = 1.0) -> Lattice:
     pts[:, 0] = spacing * (ii + 0.5 * jj)
     pts[:, 1] = spacing * (np.sqrt(3.0) / 2.0) * jj
     centre = int(index[n, n])
+    hinges, hinge_tri = hinges_from_triangles(tri, return_triangles=True)
     return Lattice(
         points=pts,
         triangles=tri,
         edges=edges_from_triangles(tri),
-        hinges=hinges_from_triangles(tri),
+        hinges=hinges,
+        hinge_triangles=hinge_tri,
         boundary=boundary_vertices(tri, len(pts)),
         centre=centre,
         side=n,

@@ -7,13 +7,7 @@ from scipy.spatial.transform import Rotation
 
 import lattice
 from dcone.assembly import BlockAssembler
-from lattice.energy import (
-    bending_energy,
-    hinge_triangles,
-    push_potential,
-    rim_potential,
-    stretching_energy,
-)
+from lattice.energy import bending_energy, push_potential, rim_potential, stretching_energy
 
 LAT = lattice.hexagon(3)
 
@@ -136,10 +130,16 @@ def test_bending_through_the_triangles_equals_the_hinge_kernel():
     # the gradient-only path (each triangle's normal once) against the
     # per-hinge kernel, on curved noisy states and a larger lattice
     lat = lattice.hexagon(6)
-    tri = hinge_triangles(lat.hinges)
-    # every hinge's two triangles are mesh triangles (same orientation)
-    mesh = {tuple(np.roll(t, -int(np.argmin(t)))) for t in lat.triangles}
-    assert {tuple(t) for t in tri[0]} <= mesh
+    tri = (lat.triangles, lat.hinge_triangles)
+    # every hinge's two triangles are mesh triangles (same orientation): the rows
+    # hinge_triangles names are cyclic rotations of (i, j, k) and (j, i, l)
+    def canon(t):
+        return tuple(np.roll(t, -int(np.argmin(t))))
+
+    h, ht = lat.hinges, lat.hinge_triangles
+    assert all(canon(lat.triangles[a]) == canon(h[n, [0, 1, 2]])
+               and canon(lat.triangles[b]) == canon(h[n, [1, 0, 3]])
+               for n, (a, b) in enumerate(ht))
     rng = np.random.default_rng(7)
     for _ in range(3):
         x = lat.points.copy()
