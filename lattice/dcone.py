@@ -478,16 +478,20 @@ def solve_dcone(
             if callback is not None:
                 return callback(dict(info, outer=outer))
 
-        # passes that still move C_p or the centre far stop early and skip the
-        # eigenvalue check; the last pass, at settled parameters, is exact. Near
+        # passes that still move C_p or the centre far stop early; the last
+        # pass, at settled parameters, is exact and checks the minimum. Near
         # the end the passes solve to gtol too: at pass_gtol the soft modes are
         # pinned only to ~pass_gtol / lambda, which moves the measured epsilon
         # by ~1e-4 from pass to pass -- as much as eps_tol -- and the secant on
-        # the centre height would chase that noise
+        # the centre height would chase that noise. A near pass skips the
+        # minimum check (lowest Hessian eigenvalues: ~0.9 s at R_p = 60, ~20 s
+        # at R_p = 240): if it moves the centre again the check was of a state
+        # the next pass leaves; if it ends settled, a checking pass follows from
+        # its minimum (one Hessian and the check, or a saddle escape)
         final = settled or outer == max_outer - 1
-        exact = final or near  # to gtol, with the minimum check
+        exact = final or near  # to gtol
         tol = gtol if exact else max(gtol, first_pass_gtol if outer == 0 else pass_gtol)
-        res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, exact,
+        res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, final,
                           solver)
         x = energy.positions(res.x, x)
         for key in total:
@@ -524,7 +528,7 @@ def solve_dcone(
             prev = (z1, eps_meas, tol, energy.C_p)
             z_contact = z1 + (epsilon - eps_meas) * R / gain - epsilon * R
             done = settled = False
-        if done and exact:
+        if done and final:
             break
     else:
         if res.success:
