@@ -68,6 +68,47 @@ def _extend(fun, x, p, f1, g1, big, max_step):
     return t, f, g, n
 
 
+def _chord_steps(fun, x, f, g, fac, pairs, max_chord, gtol, max_step):
+    """Chord steps on the factorisation ``fac``, corrected by the secant ``pairs``.
+
+    Each step ``-pairs.apply(fac, g)`` is capped at ``max_step`` and
+    backtracked (1, 1/2, 1/4) to the Armijo condition; the first that cannot
+    descend ends them, as does ``||g||_inf <= gtol`` or a factorisation that
+    was replaced by a later one (its workspace was reused).
+
+    Returns ``(x, f, g, steps, evaluations)``.
+    """
+    steps = evals = 0
+    for _ in range(max_chord):
+        if float(np.max(np.abs(g))) <= gtol:
+            break
+        try:
+            pc = -pairs.apply(fac, g)
+        except (SingularFactorization, RuntimeError):
+            break
+        big = np.max(np.abs(pc))
+        if big > max_step:
+            pc *= max_step / big
+        slope = float(g @ pc)
+        if slope >= 0:
+            break
+        step = None
+        slack = 1e-13 * (abs(f) + 1.0)
+        for t in (1.0, 0.5, 0.25):
+            fc, gc = fun(x + t * pc, 1)
+            evals += 1
+            if _finite(fc, gc) and fc <= f + 1e-4 * t * slope + slack:
+                step = t * pc
+                break
+        if step is None:
+            break
+        x = x + step
+        pairs.push(step, gc - g)
+        f, g = fc, gc
+        steps += 1
+    return x, f, g, steps, evals
+
+
 def newton_minimize(
     fun: Callable,
     x0: np.ndarray,
@@ -86,6 +127,7 @@ def newton_minimize(
     callback: Callable | None = None,
     gtol_floor: float = 0.0,
     slide: bool = True,
+    factorization=None,
 ) -> OptimizeResult:
     """Minimise ``fun`` by a shifted Newton method.
 
@@ -147,6 +189,15 @@ def newton_minimize(
     callback : callable, optional
         ``callback(info)`` after each iteration with a dict (``iteration``,
         ``energy``, ``gradient_norm``, ``shift``, ``step``); returning True stops.
+    factorization : dcone.linalg.Factorization, optional
+        A factorised Hessian of a nearby problem -- the previous outer pass's,
+        from ``solver``, at the same unknowns -- to take chord steps on before
+        the first Newton step (as after a Newton step, fresh secant pairs). A
+        pass that only re-tunes a parameter (a push height, a rim strength)
+        then often needs no new factorisation; a stale one that cannot descend
+        costs one solve. Measured on the lattice d-cone: R_p = 60 passes 2 and
+        4 went from one Newton step (with its shift search: 2 factorisations
+        each) to chords only.
 
     Returns
     -------
@@ -154,7 +205,8 @@ def newton_minimize(
         ``x``, ``fun``, ``jac``, ``success``, ``status``, ``message``, ``nit``,
         ``nfev``, ``njev``, ``nhev``, ``nfact``, ``nchord`` (chord steps),
         ``nslide`` (Newton steps extended by ``slide``),
-        ``gradient_norm``,
+        ``gradient_norm``, ``factorization`` (the last Newton step's, or the
+        one given; for the next problem's ``factorization``),
         ``lowest_eigenvalues`` (or None), ``escapes``, ``backend``.
     """
     x = np.array(x0, dtype=float)
@@ -172,6 +224,17 @@ def newton_minimize(
     g = np.full(n, np.nan)
     if solver is None:
         solver = SymmetricSolver(backend)
+    fac = factorization
+    if fac is not None and max_chord:
+        f, g = fun(x, 1)
+        nfev += 1
+        njev += 1
+        if _finite(f, g):
+            x, f, g, n_ch, n_ev = _chord_steps(fun, x, f, g, fac, SecantPairs(chord_memory),
+                                               max_chord, gtol, max_step)
+            nchord += n_ch
+            nfev += n_ev
+            njev += n_ev
 
     while it < maxiter:
         f, g, H = fun(x, 2)
@@ -191,6 +254,7 @@ def newton_minimize(
                 break
             try:
                 eigvals, eigvecs = lowest_eigenvalues(H, n_eig, solver=solver)
+                fac = None  # the check's factorisation replaced it in the workspace
             except (SingularFactorization, np.linalg.LinAlgError, RuntimeError) as exc:
                 status, detail = 4, f" in the eigenvalue check: {exc}"
                 break
@@ -328,38 +392,12 @@ def newton_minimize(
                 f, g = ft, gt
                 break
         # chord steps: reuse the factorisation while a backtracked step descends
-        chord_f, chord_g = ft, gt
         pairs = SecantPairs(chord_memory if max_chord else 0)  # memory 0: plain chords
         pairs.push(step, gt - g)
-        for _ in range(max_chord):
-            gn_c = float(np.max(np.abs(chord_g)))
-            if gn_c <= gtol:
-                break
-            try:
-                pc = -pairs.apply(fac, chord_g)
-            except (SingularFactorization, RuntimeError):
-                break
-            big = np.max(np.abs(pc))
-            if big > max_step:
-                pc *= max_step / big
-            slope = float(chord_g @ pc)
-            if slope >= 0:
-                break
-            step = None
-            slack = 1e-13 * (abs(chord_f) + 1.0)
-            for t in (1.0, 0.5, 0.25):
-                fc, gc = fun(x + t * pc, 1)
-                nfev += 1
-                njev += 1
-                if _finite(fc, gc) and fc <= chord_f + 1e-4 * t * slope + slack:
-                    step = t * pc
-                    break
-            if step is None:
-                break
-            x = x + step
-            pairs.push(step, gc - chord_g)
-            chord_f, chord_g = fc, gc
-            nchord += 1
+        x, f, g, n_ch, n_ev = _chord_steps(fun, x, ft, gt, fac, pairs, max_chord, gtol, max_step)
+        nchord += n_ch
+        nfev += n_ev
+        njev += n_ev
     else:
         status = 1
     if status == 1:
@@ -386,6 +424,7 @@ def newton_minimize(
         lowest_eigenvalues=None if eigvals is None else [float(v) for v in eigvals],
         escapes=escapes,
         backend=fac_backend,
+        factorization=fac,
     )
 
 

@@ -289,12 +289,12 @@ def _estimate_C_p(J: float, epsilon: float, R: float, a: float, target: float) -
 
 
 def _run_method(energy: DconeEnergy, base, u0, method, gtol, maxiter, max_step, callback, backend,
-                eig_check=True, solver=None):
+                eig_check=True, solver=None, factorization=None):
     fun = energy.objective(base)
     if method == "newton":
         return newton_minimize(
             fun, u0, gtol=gtol, maxiter=maxiter, max_step=max_step, callback=callback,
-            backend=backend, eig_check=eig_check, solver=solver,
+            backend=backend, eig_check=eig_check, solver=solver, factorization=factorization,
         )
     it = [0]
 
@@ -457,6 +457,10 @@ def solve_dcone(
     # one factorisation workspace too: its symbolic analysis of the pattern is
     # done once per solve instead of once per pass
     solver = SymmetricSolver(backend) if method == "newton" else None
+    # and the last pass's factorised Hessian, for chord steps before the next
+    # pass's first Newton step: a pass that re-tunes C_p or the centre height
+    # often needs no factorisation of its own
+    fac = None
     for outer in range(max_outer):
         if epsilon is not None:
             centre = np.array([0.0, 0.0, z_contact + epsilon * R])
@@ -492,7 +496,8 @@ def solve_dcone(
         exact = final or near  # to gtol
         tol = gtol if exact else max(gtol, first_pass_gtol if outer == 0 else pass_gtol)
         res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, final,
-                          solver)
+                          solver, fac)
+        fac = getattr(res, "factorization", None)
         x = energy.positions(res.x, x)
         for key in total:
             total[key] += int(getattr(res, key, 0) or 0)

@@ -228,3 +228,63 @@ def test_a_slide_along_one_direction_is_followed():
     assert plain.nslide == 0 and slid.nslide > 0
     assert slid.nit <= 0.6 * plain.nit
     assert np.abs(slid.x).max() < 1e-3 and np.abs(plain.x).max() < 1e-3
+
+
+def _chain(b):
+    # f = x.A.x / 2 - b.x + sum x^4 / 4, A the 1-D Laplacian + I: sparse, convex
+    n = b.size
+    A = sp.diags([-np.ones(n - 1), 3 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1], format="csr")
+
+    def fun(x, order=1):
+        f = float(0.5 * x @ (A @ x) - b @ x + np.sum(x**4) / 4)
+        g = A @ x - b + x**3
+        if order < 2:
+            return f, g
+        return f, g, (A + sp.diags(3 * x**2)).tocsr()
+
+    return fun
+
+
+def test_a_nearby_problem_starts_on_the_previous_factorisation():
+    # the second problem (b moved by 1 %) is solved by chord steps on the first
+    # one's factorised Hessian alone: no factorisation of its own, the same
+    # minimum as a fresh solve
+    from dcone.linalg import SymmetricSolver
+
+    rng = np.random.default_rng(0)
+    b = rng.standard_normal(200)
+    solver = SymmetricSolver()
+    first = newton_minimize(_chain(b), np.zeros(200), gtol=1e-11, eig_check=False,
+                            solver=solver)
+    assert first.success and first.factorization is not None
+    b2 = b * 1.01
+    fresh = newton_minimize(_chain(b2), first.x, gtol=1e-11, eig_check=False)
+    again = newton_minimize(_chain(b2), first.x, gtol=1e-11, eig_check=False, solver=solver,
+                            factorization=first.factorization)
+    assert fresh.success and again.success
+    assert fresh.nfact >= 1 and again.nfact == 0 and again.nchord > 0
+    assert again.factorization is first.factorization
+    assert np.allclose(again.x, fresh.x, atol=1e-10)
+
+
+def test_a_replaced_factorisation_is_not_used():
+    # a factorisation its workspace has since replaced cannot be solved with: the
+    # chord steps on it are skipped and Newton proceeds as without it (PARDISO's
+    # workspace holds one factorisation; CHOLMOD's and SuperLU's are objects)
+    pytest.importorskip("pypardiso")
+    from dcone.linalg import SymmetricSolver
+
+    b = np.linspace(-1.0, 1.0, 50)
+    solver = SymmetricSolver("pardiso")
+    first = newton_minimize(_chain(b), np.zeros(50), gtol=1e-11, eig_check=True, n_eig=2,
+                            solver=solver)
+    assert first.success and first.factorization is None  # the check factorised after it
+    stale = newton_minimize(_chain(b), np.zeros(50), gtol=1e-11, eig_check=False,
+                            solver=solver).factorization
+    solver.factorize(sp.eye(50, format="csr"))  # the workspace moves on
+    res = newton_minimize(_chain(2 * b), np.zeros(50), gtol=1e-11, eig_check=False,
+                          solver=solver, factorization=stale)
+    ref = newton_minimize(_chain(2 * b), np.zeros(50), gtol=1e-11, eig_check=False,
+                          backend="pardiso")
+    assert res.success and res.nfact == ref.nfact and res.nit == ref.nit
+    assert np.allclose(res.x, ref.x, atol=1e-12)
