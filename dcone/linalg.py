@@ -37,6 +37,7 @@ class SingularFactorization(np.linalg.LinAlgError):
 def available_backends() -> list[str]:
     out = []
     try:
+        _point_pypardiso_at_mkl()
         import pypardiso  # noqa: F401
 
         out.append("pardiso")
@@ -78,24 +79,32 @@ class Factorization:
 _MKL_RT: str | None = None
 
 
-def _pardiso_solver():
-    """A fresh PyPardisoSolver without pypardiso's recursive library search.
+def _point_pypardiso_at_mkl() -> None:
+    """Set ``PYPARDISO_MKL_RT`` to the environment's libmkl_rt, found once.
 
-    pypardiso looks for libmkl_rt with a recursive glob over ``sys.prefix`` on
-    every construction (~0.3 s); the path found the first time is reused.
+    Without it pypardiso searches ``sys.prefix`` recursively for the library
+    on every ``PyPardisoSolver()`` -- one of which its import makes -- ~0.2 s
+    each in a virtual environment (the paper scene's import, measured).
     """
     import glob
     import os
     import sys
 
-    from pypardiso import PyPardisoSolver
-
     global _MKL_RT
-    if _MKL_RT is None and "PYPARDISO_MKL_RT" not in os.environ:
+    if "PYPARDISO_MKL_RT" in os.environ:
+        return
+    if _MKL_RT is None:
         found = sorted(glob.glob(f"{sys.prefix}/lib/libmkl_rt.so*"), key=len)
         _MKL_RT = found[0] if found else ""
     if _MKL_RT:
-        os.environ.setdefault("PYPARDISO_MKL_RT", _MKL_RT)
+        os.environ["PYPARDISO_MKL_RT"] = _MKL_RT
+
+
+def _pardiso_solver():
+    """A fresh PyPardisoSolver without pypardiso's recursive library search."""
+    from pypardiso import PyPardisoSolver
+
+    _point_pypardiso_at_mkl()
     solver = PyPardisoSolver(mtype=-2)
     # PARDISO's defaults set explicitly, except iparm(8) = 0: iterative refinement
     # only when pivots were perturbed. The defaults (iparm(1) = 0) refined every

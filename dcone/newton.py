@@ -225,6 +225,7 @@ def newton_minimize(
     if solver is None:
         solver = SymmetricSolver(backend)
     fac = factorization
+    chorded = False  # the chord steps on ``factorization`` reached gtol
     if fac is not None and max_chord:
         f, g = fun(x, 1)
         nfev += 1
@@ -235,8 +236,12 @@ def newton_minimize(
             nchord += n_ch
             nfev += n_ev
             njev += n_ev
+            chorded = bool(n and np.max(np.abs(g)) <= gtol)
 
     while it < maxiter:
+        if chorded and not eig_check:
+            status = 0  # converged without a Hessian
+            break
         f, g, H = fun(x, 2)
         nfev += 1
         njev += 1

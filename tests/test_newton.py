@@ -247,7 +247,7 @@ def _chain(b):
 
 def test_a_nearby_problem_starts_on_the_previous_factorisation():
     # the second problem (b moved by 1 %) is solved by chord steps on the first
-    # one's factorised Hessian alone: no factorisation of its own, the same
+    # one's factorised Hessian alone: no factorisation or Hessian of its own, the same
     # minimum as a fresh solve
     from dcone.linalg import SymmetricSolver
 
@@ -262,7 +262,7 @@ def test_a_nearby_problem_starts_on_the_previous_factorisation():
     again = newton_minimize(_chain(b2), first.x, gtol=1e-11, eig_check=False, solver=solver,
                             factorization=first.factorization)
     assert fresh.success and again.success
-    assert fresh.nfact >= 1 and again.nfact == 0 and again.nchord > 0
+    assert fresh.nfact >= 1 and again.nfact == 0 and again.nhev == 0 and again.nchord > 0
     assert again.factorization is first.factorization
     assert np.allclose(again.x, fresh.x, atol=1e-10)
 
