@@ -102,9 +102,9 @@ def _point_pypardiso_at_mkl() -> None:
 
 def _pardiso_solver():
     """A fresh PyPardisoSolver without pypardiso's recursive library search."""
+    _point_pypardiso_at_mkl()  # before the import: pypardiso makes a solver there
     from pypardiso import PyPardisoSolver
 
-    _point_pypardiso_at_mkl()
     solver = PyPardisoSolver(mtype=-2)
     # PARDISO's defaults set explicitly, except iparm(8) = 0: iterative refinement
     # only when pivots were perturbed. The defaults (iparm(1) = 0) refined every

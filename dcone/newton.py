@@ -195,9 +195,11 @@ def newton_minimize(
         the first Newton step (as after a Newton step, fresh secant pairs). A
         pass that only re-tunes a parameter (a push height, a rim strength)
         then often needs no new factorisation; a stale one that cannot descend
-        costs one solve. Measured on the lattice d-cone: R_p = 60 passes 2 and
-        4 went from one Newton step (with its shift search: 2 factorisations
-        each) to chords only.
+        costs a gradient, a solve and up to three trial evaluations. Measured
+        on the lattice d-cone: the paper scene's last centre correction took 5
+        chord steps instead of a Newton step and 2 factorisations, the small
+        scene's second one 13 chord steps and no factorisation; over four seeds
+        25-31 -> 20-25 factorisations per solve.
 
     Returns
     -------
@@ -225,6 +227,8 @@ def newton_minimize(
     if solver is None:
         solver = SymmetricSolver(backend)
     fac = factorization
+    if fac is not None:
+        fac_backend = fac.backend
     chorded = False  # the chord steps on ``factorization`` reached gtol
     if fac is not None and max_chord:
         f, g = fun(x, 1)
@@ -257,9 +261,9 @@ def newton_minimize(
             if not eig_check:
                 status = 0
                 break
+            fac = None  # the check factorises in the workspace, replacing it
             try:
                 eigvals, eigvecs = lowest_eigenvalues(H, n_eig, solver=solver)
-                fac = None  # the check's factorisation replaced it in the workspace
             except (SingularFactorization, np.linalg.LinAlgError, RuntimeError) as exc:
                 status, detail = 4, f" in the eigenvalue check: {exc}"
                 break

@@ -504,6 +504,8 @@ def solve_dcone(
         contact = rim_contact(x, R, cp)
         eps_meas = (x[lattice.centre, 2] - contact["z_contact"]) / R
         history.append(dict(outer=outer, C_p=cp, iterations=int(res.nit),
+                            chord_steps=int(getattr(res, "nchord", 0) or 0),
+                            factorizations=int(getattr(res, "nfact", 0) or 0),
                             escapes=int(getattr(res, "escapes", 0) or 0),
                             lowest_eigenvalues=getattr(res, "lowest_eigenvalues", None),
                             min_rim_distance=contact["min_distance"], epsilon=float(eps_meas),

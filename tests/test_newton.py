@@ -264,6 +264,7 @@ def test_a_nearby_problem_starts_on_the_previous_factorisation():
     assert fresh.success and again.success
     assert fresh.nfact >= 1 and again.nfact == 0 and again.nhev == 0 and again.nchord > 0
     assert again.factorization is first.factorization
+    assert again.backend == first.backend is not None  # reported though it factorised nothing
     assert np.allclose(again.x, fresh.x, atol=1e-10)
 
 
@@ -281,7 +282,7 @@ def test_a_replaced_factorisation_is_not_used():
     assert first.success and first.factorization is None  # the check factorised after it
     stale = newton_minimize(_chain(b), np.zeros(50), gtol=1e-11, eig_check=False,
                             solver=solver).factorization
-    solver.factorize(sp.eye(50, format="csr"))  # the workspace moves on
+    solver.factorize(sp.eye(50, format="csr"), require_pd=True)  # its workspace moves on
     res = newton_minimize(_chain(2 * b), np.zeros(50), gtol=1e-11, eig_check=False,
                           solver=solver, factorization=stale)
     ref = newton_minimize(_chain(2 * b), np.zeros(50), gtol=1e-11, eig_check=False,
