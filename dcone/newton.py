@@ -196,10 +196,11 @@ def newton_minimize(
         pass that only re-tunes a parameter (a push height, a rim strength)
         then often needs no new factorisation; a stale one that cannot descend
         costs a gradient, a solve and up to three trial evaluations. Measured
-        on the lattice d-cone: the paper scene's last centre correction took 5
-        chord steps instead of a Newton step and 2 factorisations, the small
-        scene's second one 13 chord steps and no factorisation; over four seeds
-        25-31 -> 20-25 factorisations per solve.
+        on the lattice d-cone: the paper scene's and the small scene's last
+        centre corrections took 5 chord steps instead of a Newton step and 2
+        factorisations. Pass it only for a small change: after larger ones (the
+        d-cone's early passes) the stale Hessian's soft directions took a thin
+        sheet into another minimum, where a fresh shifted Newton step did not.
 
     Returns
     -------

@@ -457,9 +457,13 @@ def solve_dcone(
     # one factorisation workspace too: its symbolic analysis of the pattern is
     # done once per solve instead of once per pass
     solver = SymmetricSolver(backend) if method == "newton" else None
-    # and the last pass's factorised Hessian, for chord steps before the next
-    # pass's first Newton step: a pass that re-tunes C_p or the centre height
-    # often needs no factorisation of its own
+    # and the last pass's factorised Hessian, for chord steps before the first
+    # Newton step of a pass to gtol (C_p settled, epsilon within NEAR x eps_tol:
+    # a small re-tuning, which then often needs no factorisation of its own).
+    # Not for the earlier passes' larger moves: there the stale Hessian's soft
+    # directions took a thin sheet (h = 0.035 at R_p = 60, seeds 0-2) into a
+    # second small lifted region, 0.6 % higher, where a fresh shifted Newton
+    # step stays on the one-fold branch
     fac = None
     for outer in range(max_outer):
         if epsilon is not None:
@@ -496,7 +500,7 @@ def solve_dcone(
         exact = final or near  # to gtol
         tol = gtol if exact else max(gtol, first_pass_gtol if outer == 0 else pass_gtol)
         res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, final,
-                          solver, fac)
+                          solver, fac if exact else None)
         fac = getattr(res, "factorization", None)
         x = energy.positions(res.x, x)
         for key in total:

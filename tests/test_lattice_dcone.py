@@ -38,19 +38,18 @@ def test_small_dcone_converges_to_a_minimum_with_one_fold(small):
     )
 
 
-def test_only_the_last_pass_checks_the_minimum_and_later_passes_start_on_factorisations(small):
+def test_only_the_last_pass_checks_the_minimum_and_a_re_tuning_starts_on_a_factorisation(small):
     # the eigenvalue check runs in the pass at settled parameters only, which
-    # ends the solve; every pass after the first starts with chord steps on the
-    # one before's factorised Hessian, so the passes factorise less than they
-    # take Newton steps plus shift searches would need from scratch
+    # ends the solve; a pass to gtol starts with chord steps on the pass
+    # before's factorised Hessian
     lat, res = small
     checked = [h["lowest_eigenvalues"] is not None for h in res.history]
     assert checked == [False] * (len(checked) - 1) + [True]
     assert res.history[-1]["lowest_eigenvalues"] == res.hessian_lowest_eigenvalues
     assert res.outer_iterations == len(res.history) >= 2
     assert res.backend is not None
-    # measured (session 9): pass 2 re-tunes the centre height by 13 chord steps
-    # on pass 1's factorisation, with no Newton step or factorisation of its own
+    # measured (session 9): the last centre correction (pass 4, to gtol) takes
+    # 5 chord steps on pass 3's factorisation, no Newton step or factorisation
     assert any(h["iterations"] == 0 and h["chord_steps"] > 0 and h["factorizations"] == 0
                for h in res.history[1:-1])
 
