@@ -21,6 +21,8 @@ one core of the 2-core development machine: pardiso 0.12 s (Cholesky) or 0.19 s
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -76,11 +78,9 @@ class Factorization:
         return x
 
 
-_MKL_RT: str | None = None
-
-
+@functools.cache
 def _point_pypardiso_at_mkl() -> None:
-    """Set ``PYPARDISO_MKL_RT`` to the environment's libmkl_rt, found once.
+    """Set ``PYPARDISO_MKL_RT`` to the environment's libmkl_rt (once per process).
 
     Without it pypardiso searches ``sys.prefix`` recursively for the library
     on every ``PyPardisoSolver()`` -- one of which its import makes -- ~0.2 s
@@ -90,14 +90,11 @@ def _point_pypardiso_at_mkl() -> None:
     import os
     import sys
 
-    global _MKL_RT
     if "PYPARDISO_MKL_RT" in os.environ:
         return
-    if _MKL_RT is None:
-        found = sorted(glob.glob(f"{sys.prefix}/lib/libmkl_rt.so*"), key=len)
-        _MKL_RT = found[0] if found else ""
-    if _MKL_RT:
-        os.environ["PYPARDISO_MKL_RT"] = _MKL_RT
+    found = sorted(glob.glob(f"{sys.prefix}/lib/libmkl_rt.so*"), key=len)
+    if found:
+        os.environ["PYPARDISO_MKL_RT"] = found[0]
 
 
 def _pardiso_solver():

@@ -228,9 +228,9 @@ def newton_minimize(
     if solver is None:
         solver = SymmetricSolver(backend)
     fac = factorization
+    chorded = False  # the chord steps on ``factorization`` reached gtol
     if fac is not None:
         fac_backend = fac.backend
-    chorded = False  # the chord steps on ``factorization`` reached gtol
     if fac is not None and max_chord:
         f, g = fun(x, 1)
         nfev += 1
@@ -241,7 +241,7 @@ def newton_minimize(
             nchord += n_ch
             nfev += n_ev
             njev += n_ev
-            chorded = bool(n and np.max(np.abs(g)) <= gtol)
+            chorded = bool(n) and float(np.max(np.abs(g))) <= gtol
 
     while it < maxiter:
         if chorded and not eig_check:
