@@ -128,6 +128,7 @@ def newton_minimize(
     gtol_floor: float = 0.0,
     slide: bool = True,
     factorization=None,
+    first_shift: float = 0.0,
 ) -> OptimizeResult:
     """Minimise ``fun`` by a shifted Newton method.
 
@@ -201,6 +202,15 @@ def newton_minimize(
         factorisations. Pass it only for a small change: after larger ones (the
         d-cone's early passes) the stale Hessian's soft directions took a thin
         sheet into another minimum, where a fresh shifted Newton step did not.
+
+    first_shift : float
+        Shift (relative to the largest diagonal entry of H) tried first when
+        the previous step needed none, and at the first step; 0: the unshifted
+        Hessian first. For a Hessian with an exact zero mode pass a small one
+        (the lattice d-cone: 1e-8, its rigid rotation about the axis): there an
+        unshifted Cholesky succeeds or fails on round-off alone -- at the paper
+        scene's minimum (lowest eigenvalue -2.2e-14) it fails, 1e-14 of the
+        diagonal succeeds -- and a failed attempt costs a full factorisation.
 
     Returns
     -------
@@ -306,11 +316,12 @@ def newton_minimize(
         # shifted factorisation: smallest mu making H + mu I positive definite
         diag_scale = max(float(np.max(np.abs(H.diagonal()))), 1e-300)
         mu_min = 1e-12 * diag_scale
-        mu = 0.0 if mu_last < mu_min else mu_last / 4
-        # a search from zero (no shift before, e.g. a start far from equilibrium
-        # needing ~1e-3 of the diagonal) grows x16: 6 instead of 10 failed
-        # factorisations there; from a previous shift x4, to stay near the least
-        grow = 16.0 if mu == 0.0 else 4.0
+        fresh = mu_last < mu_min  # no shift needed before (or the first step)
+        mu = first_shift * diag_scale if fresh else mu_last / 4
+        # a fresh search (e.g. a start far from equilibrium needing ~1e-3 of
+        # the diagonal) grows x16: 6 instead of 10 failed factorisations there;
+        # from a previous shift x4, to stay near the least
+        grow = 16.0 if fresh else 4.0
         fac = None
         while mu < 1e12 * diag_scale:
             try:
@@ -474,9 +485,11 @@ class SecantPairs:
         row = self._count % self.memory
         self.S[row], self.Y[row] = s, y
         self._count += 1
-        rows = self._order()
-        self.SY[row, rows] = self.Y[rows] @ s  # s_new . y_j
-        self.SY[rows, row] = self.S[rows] @ y  # s_i . y_new
+        m = len(self)  # the kept pairs are buffer rows 0 .. m - 1, in any order:
+        # products on those views, not on copies gathered in time order (two
+        # copies of the 20 x n buffer per pair: 0.3 s of the paper scene)
+        self.SY[row, :m] = self.Y[:m] @ s  # s_new . y_j
+        self.SY[:m, row] = self.S[:m] @ y  # s_i . y_new
         return True
 
     def apply(self, fac, g: np.ndarray) -> np.ndarray:

@@ -30,11 +30,17 @@ from lattice.energy import bending_energy, push_potential, rim_potential, stretc
 from lattice.mesh import Lattice
 
 METHODS = ("newton", "cg", "lbfgs")
-
-
 THROUGH_RIM = 1.0  # force mode: a centre this far (x R) past the contact height went through
 LOST_CONTACT = 3.0  # a shortest rim distance beyond this x rim.distance is no contact
 NEAR = 10.0  # deflection mode: within NEAR x eps_tol of epsilon the passes solve to gtol
+# The sheet's energy is invariant under a rigid rotation about the axis (the
+# rim is a circle, the centre on the axis), so its Hessian is singular at every
+# equilibrium and an unshifted Cholesky succeeds or fails on round-off: the
+# Newton shift search starts at this (relative) shift instead of 0 -- the floor
+# it reached after every failed unshifted attempt. Paper scene, seeds 0-7: 3-7
+# fewer factorisations per solve; the same minima on 4 seeds, within 5e-7
+# relative on 3, another metastable azimuth (1.8e-4 lower) on one
+ROTATION_SHIFT = 1e-8
 
 
 def hinge_stiffness(h: float, k: float = 1.0, a: float = 1.0) -> float:
@@ -295,6 +301,7 @@ def _run_method(energy: DconeEnergy, base, u0, method, gtol, maxiter, max_step, 
         return newton_minimize(
             fun, u0, gtol=gtol, maxiter=maxiter, max_step=max_step, callback=callback,
             backend=backend, eig_check=eig_check, solver=solver, factorization=factorization,
+            first_shift=ROTATION_SHIFT,
         )
     it = [0]
 

@@ -289,3 +289,44 @@ def test_a_replaced_factorisation_is_not_used():
                           backend="pardiso")
     assert res.success and res.nfact == ref.nfact and res.nit == ref.nit
     assert np.allclose(res.x, ref.x, atol=1e-12)
+
+
+def test_first_shift_skips_the_unshifted_factorisation_of_a_singular_hessian():
+    # f = sum_i q(x_{i+1} - x_i - c_i), q(d) = d^2 / 2 + d^4 / 4: invariant under a
+    # translation, so H is singular at every x (as the lattice d-cone's under its
+    # rotation). With first_shift no factorisation is tried below that shift
+    # (relative to the largest diagonal entry); without it the first one is unshifted
+    from dcone.linalg import SymmetricSolver
+
+    c = np.linspace(-0.5, 0.5, 40)
+    D = sp.diags([-np.ones(40), np.ones(40)], [0, 1], shape=(40, 41)).tocsr()
+
+    def chain(x, order=1):
+        d = D @ x - c
+        f = float(np.sum(d**2 / 2 + d**4 / 4))
+        g = D.T @ (d + d**3)
+        if order < 2:
+            return f, g
+        return f, g, (D.T @ sp.diags(1 + 3 * d**2) @ D).tocsr()
+
+    class Recording(SymmetricSolver):
+        def factorize(self, A, require_pd=False, shift=0.0):
+            self.tried.append(shift / float(np.max(np.abs(A.diagonal()))))
+            return super().factorize(A, require_pd, shift)
+
+    x0 = np.random.default_rng(1).standard_normal(41)
+    for first_shift in (0.0, 1e-8):
+        solver = Recording()
+        solver.tried = []
+        res = newton_minimize(chain, x0, gtol=1e-10, eig_check=True, n_eig=2, solver=solver,
+                              first_shift=first_shift)
+        assert res.success, res.message
+        assert np.allclose(D @ res.x, c, atol=1e-9)  # every spring at its rest length
+        assert solver.tried[0] == pytest.approx(first_shift, rel=1e-12, abs=0.0)
+        if first_shift:
+            newton_shifts = solver.tried[:-1]  # the last is the eigenvalue check's own
+            assert min(newton_shifts) >= first_shift * (1 - 1e-12)
+            # the shifted steps leave the zero mode alone; the unshifted Cholesky
+            # of the singular H succeeded here on round-off and moved the chain by
+            # ~10 along it (not asserted: that depends on the backend's round-off)
+            assert abs(np.mean(res.x) - np.mean(x0)) < 1e-6
