@@ -125,12 +125,17 @@ class BlockAssembler:
             cols = d * vcol[vptr[vp] + rest // d] + rest % d
         # keep the free rows and columns, renumbered
         keep = free[rows] & free[cols]
-        renumber = np.where(keep, np.cumsum(keep) - 1, -1)
+        # int32 slots (the nnz is far below 2^31): half the memory of the
+        # largest arrays here (the hinges' 144 slots each) and of every
+        # assembly's reads
+        renumber = np.where(keep, np.cumsum(keep) - 1, -1).astype(np.int32)
         self.indices = index[cols[keep]].astype(np.int32)
         self.indptr = np.searchsorted(index[rows[keep]], np.arange(self.n + 1)).astype(np.int32)
         self.nnz = int(keep.sum())
         # per term, the slot of every block entry (e, a, i, b, j); -1 on a fixed dof
         self._slots = []
+        self._block_counts = [len(c) for c in conns]
+        self._buffers = {}
         start = 0
         ar = np.arange(d)
         for c in conns:
@@ -141,10 +146,25 @@ class BlockAssembler:
                 self._slots.append(renumber[vs])
                 continue
             vs = vs.reshape(nb, nt, nt)
-            full = (row_start[c][:, :, :, None, None]
-                    + (d * (vs - vptr[c][:, :, None]))[:, :, None, :, None]
-                    + ar)
+            full = (row_start[c].astype(np.int32)[:, :, :, None, None]
+                    + (d * (vs - vptr[c][:, :, None])).astype(np.int32)[:, :, None, :, None]
+                    + ar.astype(np.int32))
             self._slots.append(renumber[full.reshape(-1)])
+
+    def block_buffer(self, term: int) -> np.ndarray:
+        """A reusable (B_t, d n_t, d n_t) array for the blocks of term ``term``.
+
+        The same array on every call: a caller assembling one Hessian after
+        another writes the blocks into it instead of a fresh array (which, past
+        glibc's largest mmap threshold of 32 MB, is page-faulted in anew each
+        time). Valid until the next call's blocks overwrite it.
+        """
+        buf = self._buffers.get(term)
+        if buf is None:
+            size = self._slots[term].size // self._block_counts[term]
+            side = int(round(size ** 0.5))
+            buf = self._buffers[term] = np.empty((self._block_counts[term], side, side))
+        return buf
 
     def assemble(self, blocks: Sequence[np.ndarray]) -> sp.csr_matrix:
         """Sum the blocks (same order as the connectivity) into a CSR matrix."""

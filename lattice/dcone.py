@@ -123,11 +123,15 @@ class DconeEnergy:
         return x.reshape(-1, 3)
 
     def terms(self, x: np.ndarray, hessian: bool = False) -> dict:
+        """The energy terms at ``x`` (N, 3) by name; with ``hessian`` the bending
+        blocks are written into the assembler's reusable buffer (valid until the
+        next Hessian)."""
         lat = self.lattice
         out = dict(
             stretch=stretching_energy(x, lat.edges, self.k, self.a, hessian),
             bend=bending_energy(x, lat.hinges, self.J, hessian,
-                                (lat.triangles, lat.hinge_triangles)),
+                                (lat.triangles, lat.hinge_triangles),
+                                self.assembler.block_buffer(1) if hessian else None),
             rim=rim_potential(x, self.R, self.C_p, hessian),
         )
         if self.force is not None:

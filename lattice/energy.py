@@ -106,11 +106,11 @@ def stretching_energy(
 
 
 @njit(cache=True, error_model="numpy")
-def _bending_kernel(x, hinges, J, want_blocks):  # pragma: no cover - compiled
-    """Energy, gradient (N, 3) and (H, 12, 12) blocks of J sum (1 - n1.n2); one pass."""
+def _bending_kernel(x, hinges, J, want_blocks, blocks):  # pragma: no cover - compiled
+    """Energy, gradient (N, 3) and (H, 12, 12) blocks (written into ``blocks``) of
+    J sum (1 - n1.n2); one pass."""
     nh = hinges.shape[0]
     grad = np.zeros((x.shape[0], 3))
-    blocks = np.empty((nh if want_blocks else 0, 12, 12))
     y = np.empty((4, 3))
     m = np.empty((2, 3))
     nn = np.empty((2, 3))
@@ -285,7 +285,8 @@ def _bending_gradient_kernel(x, triangles, hinge_tri, J):  # pragma: no cover - 
 
 
 def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = False,
-                   triangles: tuple[np.ndarray, np.ndarray] | None = None) -> Term:
+                   triangles: tuple[np.ndarray, np.ndarray] | None = None,
+                   out: np.ndarray | None = None) -> Term:
     r"""Dihedral energy :math:`E_b = J\sum_{\rm hinges}(1 - \hat n_1\cdot\hat n_2)`.
 
     For the hinge ``(i, j, k, l)`` the normals are those of the triangles
@@ -314,15 +315,26 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
         ``Lattice.triangles``, ``Lattice.hinge_triangles``): without the
         Hessian, the energy and gradient are then computed per triangle (each
         normal once; 3.9 -> 1.7 ms at the paper's 32k hinges) instead of per hinge.
+    out : (H, 12, 12) float64 C-contiguous array, optional
+        Where to write the blocks (a Newton solve reuses one between its
+        Hessians: the paper's 32k hinges take 37 MB, above glibc's largest
+        mmap threshold, so a fresh array is 9k page faults each time -- ~25 ms
+        of a 55 ms Hessian on the development VM). Default: a new array.
     """
     if triangles is not None and not hessian:
         tri, hinge_tri = (np.ascontiguousarray(t, dtype=np.int64) for t in triangles)
         energy, grad = _bending_gradient_kernel(np.ascontiguousarray(x, dtype=np.float64),
                                                 tri, hinge_tri, float(J))
         return Term(float(energy), grad)
+    shape = (len(hinges) if hessian else 0, 12, 12)
+    if out is None or not hessian:
+        out = np.empty(shape)
+    elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}, "
+                         f"got {out.dtype} {out.shape}")
     energy, grad, blocks = _bending_kernel(np.ascontiguousarray(x, dtype=np.float64),
                                            np.ascontiguousarray(hinges, dtype=np.int64),
-                                           float(J), bool(hessian))
+                                           float(J), bool(hessian), out)
     if not hessian:
         return Term(float(energy), grad)
     return Term(float(energy), grad, blocks, hinges)
