@@ -102,13 +102,12 @@ def stretching_energy(
 # The hinge's edge vectors y = (a1, b1, a2, b2) = (xj - xi, xk - xi, xi - xj, xl - xj)
 # are y_p = sum_v C[p, v] x_v over its vertices v = (i, j, k, l), with
 # C = [[-1, 1, 0, 0], [-1, 0, 1, 0], [1, -1, 0, 0], [0, -1, 0, 1]]; the kernel
-# applies C (gradient) and C^T . C (blocks) with its columns written out.
+# applies C to the gradient with its columns written out.
 
 
 @njit(cache=True, error_model="numpy")
-def _bending_kernel(x, hinges, J, want_blocks, blocks):  # pragma: no cover - compiled
-    """Energy, gradient (N, 3) and (H, 12, 12) blocks (written into ``blocks``) of
-    J sum (1 - n1.n2); one pass."""
+def _bending_kernel(x, hinges, J):  # pragma: no cover - compiled
+    """Energy and gradient (N, 3) of J sum (1 - n1.n2); one pass over the hinges."""
     nh = hinges.shape[0]
     grad = np.zeros((x.shape[0], 3))
     y = np.empty((4, 3))
@@ -117,11 +116,6 @@ def _bending_kernel(x, hinges, J, want_blocks, blocks):  # pragma: no cover - co
     s = np.empty(2)
     gm = np.empty((2, 3))
     fy = np.empty((4, 3))
-    hm = np.empty((2, 2, 3, 3))
-    jc = np.zeros((4, 3, 3))
-    hy = np.empty((4, 4, 3, 3))
-    tc = np.empty((4, 4, 3, 3))
-    tmp = np.empty((3, 3))
     energy = 0.0
     for h in range(nh):
         vi, vj, vk, vl = hinges[h, 0], hinges[h, 1], hinges[h, 2], hinges[h, 3]
@@ -162,78 +156,151 @@ def _bending_kernel(x, hinges, J, want_blocks, blocks):  # pragma: no cover - co
             grad[vj, c] -= J * (fy[0, c] - fy[2, c] - fy[3, c])
             grad[vk, c] -= J * fy[1, c]
             grad[vl, c] -= J * fy[3, c]
-        if not want_blocks:
-            continue
-        # Hessian of f in (m1, m2)
+    return energy, grad
+
+
+# The blocks in vertex form: with the hinge's vertex slots (i, j, k, l) = (0, 1, 2, 3),
+# triangle 0 = (i, j, k) and triangle 1 = (j, i, l), dm_t/dx_w = [v_tw]x where
+# v_tw is the edge of triangle t opposite w, run cyclically: v_0i = xk - xj,
+# v_0j = xi - xk, v_0k = xj - xi; v_1i = xj - xl, v_1j = xl - xi, v_1l = xi - xj
+# (rows 0-5 of V below). Then d2f/dx_w dx_z = sum_{t,u} [v_tw]x^T hm_tu [v_uz]x
+# plus, on each cyclic pair (p, q) of triangle t, -[g_t]x (its transpose on
+# (q, p)): the curvature of m = a x b contracted with g_t = df/dm_t.
+BLOCK_CHUNK = 64  # hinges per pass of the blocks kernel: its work arrays stay in L2
+_TRIANGLE_SLOTS = np.array([[0, 1, 2], [0, 1, 3]])  # vertex slots of triangle t, V rows 3t..3t+2
+_TRIANGLE_CYCLE = np.array([[[0, 1], [1, 2], [2, 0]], [[1, 0], [0, 3], [3, 1]]])
+
+
+@njit(cache=True, error_model="numpy")
+def _bending_blocks_kernel(x, hinges, J, slots, cycle, blocks):  # pragma: no cover - compiled
+    """(H, 12, 12) Hessian blocks of J sum (1 - n1.n2), written into ``blocks``.
+
+    The hinges go in chunks; within one, every formula is a loop across the
+    chunk's hinges over arrays with the hinge last (SIMD), each loop writing
+    one array: 9.4 ms at the paper's 32k hinges against 17 ms for one pass
+    hinge by hinge through small per-hinge matrices.
+    """
+    nh = hinges.shape[0]
+    C = BLOCK_CHUNK
+    V = np.empty((6, 3, C))
+    JV = np.empty((6, 3, C))
+    nn = np.empty((2, 3, C))
+    s = np.empty((2, C))
+    f = np.empty(C)
+    gm = np.empty((2, 3, C))
+    hm = np.empty((4, 3, 3, C))  # d2f / dm_t dm_u at row 2t + u
+    P = np.empty((4, 3, 3, 3, C))  # hm_tu [v_u,s]x for the s-th vertex of triangle u
+    Hb = np.empty((4, 4, 3, 3, C))  # vertex blocks (w, z), w <= z
+    for start in range(0, nh, C):
+        n = min(C, nh - start)
+        for h in range(n):
+            vi, vj = hinges[start + h, 0], hinges[start + h, 1]
+            vk, vl = hinges[start + h, 2], hinges[start + h, 3]
+            for c in range(3):
+                xi, xj, xk, xl = x[vi, c], x[vj, c], x[vk, c], x[vl, c]
+                V[0, c, h] = xk - xj
+                V[1, c, h] = xi - xk
+                V[2, c, h] = xj - xi
+                V[3, c, h] = xj - xl
+                V[4, c, h] = xl - xi
+                V[5, c, h] = xi - xj
+        for t in range(2):  # m_0 = V2 x (-V1), m_1 = V5 x (-V3)
+            a, b = (2, 1) if t == 0 else (5, 3)
+            for h in range(n):
+                a0, a1, a2 = V[a, 0, h], V[a, 1, h], V[a, 2, h]
+                b0, b1, b2 = -V[b, 0, h], -V[b, 1, h], -V[b, 2, h]
+                m0 = a1 * b2 - a2 * b1
+                m1 = a2 * b0 - a0 * b2
+                m2 = a0 * b1 - a1 * b0
+                st = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+                s[t, h] = st
+                nn[t, 0, h] = m0 / st
+                nn[t, 1, h] = m1 / st
+                nn[t, 2, h] = m2 / st
+        for h in range(n):
+            f[h] = nn[0, 0, h] * nn[1, 0, h] + nn[0, 1, h] * nn[1, 1, h] + nn[0, 2, h] * nn[1, 2, h]
+        for c in range(3):
+            for h in range(n):
+                gm[0, c, h] = (nn[1, c, h] - f[h] * nn[0, c, h]) / s[0, h]
+                gm[1, c, h] = (nn[0, c, h] - f[h] * nn[1, c, h]) / s[1, h]
         for r in range(3):
             for c in range(3):
                 e = 1.0 if r == c else 0.0
-                n11 = nn[0, r] * nn[0, c]
-                n22 = nn[1, r] * nn[1, c]
-                n12 = nn[0, r] * nn[1, c]
-                n21 = nn[1, r] * nn[0, c]
-                hm[0, 0, r, c] = (3 * f * n11 - n12 - n21 - f * e) / (s[0] * s[0])
-                hm[1, 1, r, c] = (3 * f * n22 - n21 - n12 - f * e) / (s[1] * s[1])
-                hm[0, 1, r, c] = (e - n11 - n22 + f * n12) / (s[0] * s[1])
-                hm[1, 0, c, r] = hm[0, 1, r, c]
-        # d m_t / d a = -[b]x, d m_t / d b = [a]x
-        for t in range(2):
-            a, b = 2 * t, 2 * t + 1
-            jc[a, 0, 1], jc[a, 0, 2] = y[b, 2], -y[b, 1]
-            jc[a, 1, 0], jc[a, 1, 2] = -y[b, 2], y[b, 0]
-            jc[a, 2, 0], jc[a, 2, 1] = y[b, 1], -y[b, 0]
-            jc[b, 0, 1], jc[b, 0, 2] = -y[a, 2], y[a, 1]
-            jc[b, 1, 0], jc[b, 1, 2] = y[a, 2], -y[a, 0]
-            jc[b, 2, 0], jc[b, 2, 1] = -y[a, 1], y[a, 0]
-        # hy[p, q] = jc[p]^T hm[t(p), t(q)] jc[q]
-        for p in range(4):
-            for q in range(4):
-                tp, tq = p // 2, q // 2
+                for h in range(n):
+                    n11 = nn[0, r, h] * nn[0, c, h]
+                    n22 = nn[1, r, h] * nn[1, c, h]
+                    n12 = nn[0, r, h] * nn[1, c, h]
+                    n21 = nn[1, r, h] * nn[0, c, h]
+                    fh = f[h]
+                    hm[0, r, c, h] = (3 * fh * n11 - n12 - n21 - fh * e) / (s[0, h] * s[0, h])
+                    hm[3, r, c, h] = (3 * fh * n22 - n21 - n12 - fh * e) / (s[1, h] * s[1, h])
+                    cross = (e - n11 - n22 + fh * n12) / (s[0, h] * s[1, h])
+                    hm[1, r, c, h] = cross
+                    hm[2, c, r, h] = cross
+        # P = M [v]x column by column: (M [v]x)_rc = M_r,c+1 v_c+2 - M_r,c+2 v_c+1
+        for tu in range(4):
+            u = tu % 2
+            for sz in range(3):
                 for r in range(3):
                     for c in range(3):
-                        acc = 0.0
-                        for k2 in range(3):
-                            acc += hm[tp, tq, r, k2] * jc[q, k2, c]
-                        tmp[r, c] = acc
-                for r in range(3):
-                    for c in range(3):
-                        acc = 0.0
-                        for k2 in range(3):
-                            acc += jc[p, k2, r] * tmp[k2, c]
-                        hy[p, q, r, c] = acc
-        # curvature of (a, b) -> a x b contracted with g: d2/da db = -[g]x
-        for t in range(2):
-            a, b = 2 * t, 2 * t + 1
-            g0, g1, g2 = gm[t, 0], gm[t, 1], gm[t, 2]
-            hy[a, b, 0, 1] += g2
-            hy[a, b, 0, 2] -= g1
-            hy[a, b, 1, 0] -= g2
-            hy[a, b, 1, 2] += g0
-            hy[a, b, 2, 0] += g1
-            hy[a, b, 2, 1] -= g0
-            for r in range(3):
-                for c in range(3):
-                    hy[b, a, r, c] = hy[a, b, c, r]
-        # blocks = -J C^T hy C over the vertex blocks, C's columns written out
-        for p in range(4):
-            for r in range(3):
-                for c in range(3):
-                    ha1, hb1, ha2, hb2 = hy[p, 0, r, c], hy[p, 1, r, c], hy[p, 2, r, c], \
-                        hy[p, 3, r, c]
-                    tc[p, 0, r, c] = -ha1 - hb1 + ha2
-                    tc[p, 1, r, c] = ha1 - ha2 - hb2
-                    tc[p, 2, r, c] = hb1
-                    tc[p, 3, r, c] = hb2
+                        c1, c2 = (c + 1) % 3, (c + 2) % 3
+                        out = P[tu, sz, r, c]
+                        ma, mb = hm[tu, r, c1], hm[tu, r, c2]
+                        va, vb = V[3 * u + sz, c2], V[3 * u + sz, c1]
+                        for h in range(n):
+                            out[h] = ma[h] * va[h] - mb[h] * vb[h]
         for w in range(4):
-            for r in range(3):
-                for c in range(3):
-                    ta1, tb1, ta2, tb2 = tc[0, w, r, c], tc[1, w, r, c], tc[2, w, r, c], \
-                        tc[3, w, r, c]
-                    blocks[h, r, 3 * w + c] = -J * (-ta1 - tb1 + ta2)
-                    blocks[h, 3 + r, 3 * w + c] = -J * (ta1 - ta2 - tb2)
-                    blocks[h, 6 + r, 3 * w + c] = -J * tb1
-                    blocks[h, 9 + r, 3 * w + c] = -J * tb2
-    return energy, grad, blocks
+            for z in range(w, 4):
+                for r in range(3):
+                    for c in range(3):
+                        for h in range(n):
+                            Hb[w, z, r, c, h] = 0.0
+        for k in range(6):
+            for c in range(3):
+                for h in range(n):
+                    JV[k, c, h] = J * V[k, c, h]
+        # E = J (1 - f): the block is -J [v]x^T P = J [v]x P, ([v]x p)_r = v_r+1 p_r+2 - v_r+2 p_r+1
+        for t in range(2):
+            for sw in range(3):
+                w = slots[t, sw]
+                for u in range(2):
+                    for sz in range(3):
+                        z = slots[u, sz]
+                        if z < w:
+                            continue
+                        for c in range(3):
+                            for r in range(3):
+                                r1, r2 = (r + 1) % 3, (r + 2) % 3
+                                out = Hb[w, z, r, c]
+                                va, vb = JV[3 * t + sw, r1], JV[3 * t + sw, r2]
+                                pa, pb = P[2 * t + u, sz, r2, c], P[2 * t + u, sz, r1, c]
+                                for h in range(n):
+                                    out[h] += va[h] * pa[h] - vb[h] * pb[h]
+        # the curvature term: J [g_t]x on (p, q), stored on (min, max) as needed
+        for t in range(2):
+            for e in range(3):
+                p, q = cycle[t, e, 0], cycle[t, e, 1]
+                sgn = J
+                if p > q:
+                    p, q = q, p
+                    sgn = -J
+                for h in range(n):
+                    g0, g1, g2 = sgn * gm[t, 0, h], sgn * gm[t, 1, h], sgn * gm[t, 2, h]
+                    Hb[p, q, 0, 1, h] -= g2
+                    Hb[p, q, 0, 2, h] += g1
+                    Hb[p, q, 1, 0, h] += g2
+                    Hb[p, q, 1, 2, h] -= g0
+                    Hb[p, q, 2, 0, h] -= g1
+                    Hb[p, q, 2, 1, h] += g0
+        for h in range(n):
+            for w in range(4):
+                for z in range(w, 4):
+                    for r in range(3):
+                        for c in range(3):
+                            val = Hb[w, z, r, c, h]
+                            blocks[start + h, 3 * w + r, 3 * z + c] = val
+                            blocks[start + h, 3 * z + c, 3 * w + r] = val
+    return blocks
 
 
 @njit(cache=True, error_model="numpy")
@@ -299,7 +366,9 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
     the Hessian is :math:`J_m^T (\partial^2 f/\partial m^2) J_m` plus the
     curvature of :math:`(a, b)\mapsto a\times b` contracted with
     :math:`g = \partial f/\partial m` (:math:`\partial^2/\partial a\,\partial b = -[g]_\times`).
-    Computed in one compiled pass over the hinges (numba).
+    The blocks are computed in vertex form, :math:`\partial m_t/\partial x_w = [v_{tw}]_\times`
+    with :math:`v_{tw}` the edge of triangle t opposite w (see ``_bending_blocks_kernel``),
+    by a compiled kernel (numba) vectorised across chunks of hinges.
 
     Parameters
     ----------
@@ -312,31 +381,31 @@ def bending_energy(x: np.ndarray, hinges: np.ndarray, J: float, hessian: bool = 
     triangles : (triangles (M, 3), hinge_triangles (H, 2)), optional
         The mesh's triangles and the rows of each hinge's two
         (:func:`dcone.topology.hinges_from_triangles` with ``return_triangles``;
-        ``Lattice.triangles``, ``Lattice.hinge_triangles``): without the
-        Hessian, the energy and gradient are then computed per triangle (each
-        normal once; 3.9 -> 1.7 ms at the paper's 32k hinges) instead of per hinge.
+        ``Lattice.triangles``, ``Lattice.hinge_triangles``): the energy and
+        gradient are then computed per triangle (each normal once; 3.9 -> 1.7 ms
+        at the paper's 32k hinges) instead of per hinge.
     out : (H, 12, 12) float64 C-contiguous array, optional
         Where to write the blocks (a Newton solve reuses one between its
         Hessians: the paper's 32k hinges take 37 MB, above glibc's largest
         mmap threshold, so a fresh array is 9k page faults each time -- ~25 ms
         of a 55 ms Hessian on the development VM). Default: a new array.
     """
-    if triangles is not None and not hessian:
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    hinges = np.ascontiguousarray(hinges, dtype=np.int64)
+    if triangles is not None:
         tri, hinge_tri = (np.ascontiguousarray(t, dtype=np.int64) for t in triangles)
-        energy, grad = _bending_gradient_kernel(np.ascontiguousarray(x, dtype=np.float64),
-                                                tri, hinge_tri, float(J))
+        energy, grad = _bending_gradient_kernel(x, tri, hinge_tri, float(J))
+    else:
+        energy, grad = _bending_kernel(x, hinges, float(J))
+    if not hessian:
         return Term(float(energy), grad)
-    shape = (len(hinges) if hessian else 0, 12, 12)
-    if out is None or not hessian:
+    shape = (len(hinges), 12, 12)
+    if out is None:
         out = np.empty(shape)
     elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
         raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}, "
                          f"got {out.dtype} {out.shape}")
-    energy, grad, blocks = _bending_kernel(np.ascontiguousarray(x, dtype=np.float64),
-                                           np.ascontiguousarray(hinges, dtype=np.int64),
-                                           float(J), bool(hessian), out)
-    if not hessian:
-        return Term(float(energy), grad)
+    blocks = _bending_blocks_kernel(x, hinges, float(J), _TRIANGLE_SLOTS, _TRIANGLE_CYCLE, out)
     return Term(float(energy), grad, blocks, hinges)
 
 

@@ -149,3 +149,24 @@ def test_bending_through_the_triangles_equals_the_hinge_kernel():
         got = bending_energy(x, lat.hinges, 0.7, triangles=tri)
         assert got.energy == pytest.approx(ref.energy, rel=1e-13)
         assert np.abs(got.gradient - ref.gradient).max() <= 1e-13 * np.abs(ref.gradient).max()
+
+
+def test_bending_blocks_written_into_a_given_buffer():
+    # the Newton solve's path: energy and gradient per triangle, the blocks into
+    # the assembler's reusable buffer -- the same numbers as a fresh call
+    lat = lattice.hexagon(5)
+    x = lat.points + 0.1 * np.random.default_rng(8).standard_normal(lat.points.shape)
+    ref = bending_energy(x, lat.hinges, 0.7, True)
+    conn = [lat.edges, lat.hinges]
+    asm = BlockAssembler(conn, lat.n_vertices)
+    buf = asm.block_buffer(1)
+    assert buf.shape == (len(lat.hinges), 12, 12) and asm.block_buffer(1) is buf
+    got = bending_energy(x, lat.hinges, 0.7, True, (lat.triangles, lat.hinge_triangles), buf)
+    assert got.blocks is buf
+    assert np.array_equal(got.blocks, ref.blocks)
+    assert got.energy == pytest.approx(ref.energy, rel=1e-13)
+    assert np.abs(got.gradient - ref.gradient).max() <= 1e-13 * np.abs(ref.gradient).max()
+    with pytest.raises(ValueError) as err:
+        bending_energy(x, lat.hinges, 0.7, True, out=np.empty((3, 12, 12)))
+    assert str(err.value) == (f"out must be a C-contiguous float64 array of shape "
+                              f"({len(lat.hinges)}, 12, 12), got float64 (3, 12, 12)")
