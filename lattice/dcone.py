@@ -35,9 +35,10 @@ LOST_CONTACT = 3.0  # a shortest rim distance beyond this x rim.distance is no c
 NEAR = 10.0  # deflection mode: within NEAR x eps_tol of epsilon the passes solve to gtol
 # The sheet's energy is invariant under a rigid rotation about the axis (the
 # rim is a circle, the centre on the axis), so its Hessian is singular at every
-# equilibrium and an unshifted Cholesky succeeds or fails on round-off: the
+# equilibrium and an unshifted Cholesky succeeds or fails on round-off (and
+# along the fold's slide the soft modes are slightly negative, ~-1e-10): the
 # Newton shift search starts at this (relative) shift instead of 0 -- the floor
-# it reached after every failed unshifted attempt. Paper scene, seeds 0-7: 3-7
+# it went to after every failed unshifted attempt. Paper scene, seeds 0-7: 3-7
 # fewer factorisations per solve; the same minima on 4 seeds, within 5e-7
 # relative on 3, another metastable azimuth (1.8e-4 lower) on one
 ROTATION_SHIFT = 1e-8
