@@ -88,6 +88,9 @@ def main():
     ap.add_argument("--plot-only", action="store_true",
                     help="no runs: draw OUT/fem.png from --also (the first is the reference)")
     args = ap.parse_args()
+    from dcone.runtime import keep_freed_memory
+
+    keep_freed_memory()  # as the dcone command: no page faults on large temporaries
     from compare.bench import plot_fem_dcone
 
     if args.plot_only:

@@ -55,6 +55,9 @@ def main():
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # child process
     ap.add_argument("--timeout", type=float, default=3600.0, help="seconds per size")
     args = ap.parse_args()
+    from dcone.runtime import keep_freed_memory
+
+    keep_freed_memory()  # as the dcone command: no page faults on large temporaries
     if args.one is not None:
         print(json.dumps(one(args.one)))
         return

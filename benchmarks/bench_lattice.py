@@ -52,6 +52,9 @@ def main():
                     help="seeds of the paper scene's start (one solve each)")
     ap.add_argument("--no-cg", action="store_true", help="skip the Newton-vs-CG comparison")
     args = ap.parse_args()
+    from dcone.runtime import keep_freed_memory
+
+    keep_freed_memory()  # as the dcone command: no page faults on large temporaries
     from compare.output import provenance
 
     runs = []

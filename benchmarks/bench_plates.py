@@ -31,6 +31,9 @@ def main(argv=None):
     ap.add_argument("--sizes", type=float, nargs="+", default=PLATE_SIZES)
     ap.add_argument("--elements", nargs="+", default=PLATE_ELEMENTS)
     args = ap.parse_args(argv)
+    from dcone.runtime import keep_freed_memory
+
+    keep_freed_memory()  # as the dcone command: no page faults on large temporaries
     results = plate_work_precision(args.sizes, args.elements)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "plates.json").write_text(json.dumps(

@@ -122,6 +122,9 @@ def main(argv=None):
     ap.add_argument("--scales", type=float, nargs="+", default=[1.0, 1.5, 2.0, 3.0])
     ap.add_argument("--fem-mesh", type=float, default=1.0)
     args = ap.parse_args(argv)
+    from dcone.runtime import keep_freed_memory
+
+    keep_freed_memory()  # as the dcone command: no page faults on large temporaries
     from compare.output import provenance
     from compare.run import json_ready
 

@@ -342,6 +342,9 @@ def show(
 
 def main() -> None:
     """Console-script entry point."""
+    from dcone.runtime import keep_freed_memory
+
+    keep_freed_memory()  # no page faults on each Newton step's large arrays
     app()
 
 

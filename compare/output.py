@@ -36,9 +36,12 @@ def provenance() -> dict:
         ).stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         pass
+    from dcone.runtime import freed_memory_kept
+
     return dict(
         version=dcone.__version__,
         git_commit=commit,
+        malloc_keeps_freed_memory=freed_memory_kept(),
         packages=versions,
         python=platform.python_version(),
         machine=platform.machine(),

@@ -108,6 +108,9 @@ def run_point(scene_doc: dict, directory: str) -> dict:
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
+    from dcone.runtime import keep_freed_memory
+
+    keep_freed_memory()  # a worker process's own malloc (once per process)
     from compare.config import validate_scene
     from compare.run import run_or_reuse
 

@@ -1,0 +1,58 @@
+"""Process set-up for the timed, long-running entry points (CLI, sweeps, benchmarks).
+
+Nothing here is imported by the physics core: these functions change the
+calling process and are called once, at the start, by its outermost layer.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import functools
+
+# glibc's mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_MAX = -4
+# keep up to this much free memory at the top of the heap instead of returning
+# it (mallopt takes an int: the largest is 2 GB)
+_TRIM_THRESHOLD = 2**31 - 1
+
+
+@functools.cache
+def keep_freed_memory() -> bool:
+    """Have glibc's malloc keep freed memory for reuse instead of unmapping it.
+
+    glibc serves every allocation above its mmap threshold (dynamic, at most
+    32 MB) from a fresh ``mmap`` and unmaps it when freed, so the large
+    temporaries of every Newton step -- element blocks, stresses at the
+    quadrature points, the lattice's hinge blocks at large R_p -- are
+    page-faulted in anew, one fault per 4 KB page (numpy asks for transparent
+    huge pages on its arrays from 4 MB up, where the kernel allows it: those
+    fault per 2 MB; numba's arrays and smaller ones do not). Measured on the 2-core
+    development VM: the FEM paper d-cone at mesh 4 took 673k page faults and
+    9.0 s of system time in 54.8 s; with mmap off (``M_MMAP_MAX = 0``) and the
+    heap never trimmed, 188k faults, 2.0 s, 44.7 s, the same result to every
+    digit. The process's resident memory then stays at its peak until it
+    exits.
+
+    Applies to the calling process from its next allocation on (``mallopt``);
+    once per process. Returns False, changing nothing, where the C library is
+    not glibc.
+    """
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.gnu_get_libc_version  # noqa: B018 - raises AttributeError off glibc
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    trim = mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD)
+    no_mmap = mallopt(_M_MMAP_MAX, 0)
+    return bool(trim and no_mmap)
+
+
+def freed_memory_kept() -> bool:
+    """Whether :func:`keep_freed_memory` was applied in this process (for a
+    benchmark's provenance: it changes the timings, not the results)."""
+    return bool(keep_freed_memory.cache_info().currsize and keep_freed_memory())
