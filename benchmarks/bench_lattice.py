@@ -1,13 +1,16 @@
 """Lattice solver benchmark: the paper scene from the flat start, and Newton
 against the paper's CG on a smaller scene to the same max-norm force.
 
-Writes ``OUT/lattice.json``. Run with single-threaded BLAS/MKL (the Makefile's
-``make bench`` sets OPENBLAS_NUM_THREADS=1; MKL_NUM_THREADS=1 is set here
-unless the environment sets it: ``MKL_NUM_THREADS=2`` times PARDISO on both
-cores of the 2-core machine; the thread count is recorded).
+Writes ``OUT/lattice.json``. An untimed small solve comes first (its wall time
+is ``warmup_seconds``; ``--no-warmup`` times the first solve cold), so that the
+process's one-time start-up is not charged to the first seed. Run with
+single-threaded BLAS/MKL (the Makefile's ``make bench`` sets
+OPENBLAS_NUM_THREADS=1; MKL_NUM_THREADS=1 is set here unless the environment
+sets it: ``MKL_NUM_THREADS=2`` times PARDISO on both cores of the 2-core
+machine; the thread count is recorded).
 
     python benchmarks/bench_lattice.py --out benchmarks/results [--quick]
-        [--seeds 0 1 2] [--no-cg]
+        [--seeds 0 1 2] [--no-cg] [--no-warmup]
 """
 
 from __future__ import annotations
@@ -51,16 +54,24 @@ def main():
     ap.add_argument("--seeds", type=int, nargs="+", default=[0],
                     help="seeds of the paper scene's start (one solve each)")
     ap.add_argument("--no-cg", action="store_true", help="skip the Newton-vs-CG comparison")
+    ap.add_argument("--no-warmup", action="store_true",
+                    help="time the first solve cold (with the process's numba start)")
     args = ap.parse_args()
     from dcone.runtime import keep_freed_memory
 
     keep_freed_memory()  # as the dcone command: no page faults on large temporaries
     from compare.output import provenance
 
+    # one untimed small solve first: the process's one-time costs (numba's
+    # runtime start ~0.35 s, the compiled kernels' cache loads, PARDISO's
+    # library) otherwise fall on the first timed seed only
+    warmup = None
+    if not args.no_warmup:
+        warmup = _solve(6, 4.0, 0.1, 0.15, "newton", 1e-8, 500)["wall_seconds"]
     runs = []
     if not args.quick:
         runs += [_solve(60, 38.0, 0.102, 0.095, "newton", 1e-8, 500, seed) for seed in args.seeds]
-    out = dict(runs=runs, mkl_threads=os.environ["MKL_NUM_THREADS"])
+    out = dict(runs=runs, mkl_threads=os.environ["MKL_NUM_THREADS"], warmup_seconds=warmup)
     small = (10, 6.0, 0.1, 0.15) if args.quick else (20, 13.0, 0.1, 0.15)
     if not args.no_cg:
         newton = _solve(*small, "newton", 1e-8, 500)
