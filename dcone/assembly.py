@@ -65,6 +65,67 @@ def _pair_pattern(rows, cols, n_vertices):  # pragma: no cover - compiled
     return vptr, vcol[:n].copy(), vslot
 
 
+@njit(cache=True)
+def _dof_pattern(vptr, vcol, d, index, n_free):  # pragma: no cover - compiled
+    """The free dofs' CSR pattern (d > 1 dofs per vertex) from the vertex pairs.
+
+    The all-dof pattern holds vertex row p, dof i, neighbour slot k, dof j at
+    d^2 vptr[p] + i d deg[p] + d (k - vptr[p]) + j; ``renumber`` maps each of
+    its entries to its position among the free ones (-1: a fixed dof). One
+    pass in CSR order; ``index`` numbers the free dofs (-1: fixed).
+
+    Returns ``indptr`` (n_free + 1,), ``indices`` (nnz,), ``renumber``.
+    """
+    nvtx = vptr.shape[0] - 1
+    total = d * d * vptr[nvtx]
+    renumber = np.empty(total, dtype=np.int32)
+    indices = np.empty(total, dtype=np.int32)
+    indptr = np.zeros(n_free + 1, dtype=np.int32)
+    nnz = 0
+    for p in range(nvtx):
+        deg = vptr[p + 1] - vptr[p]
+        for i in range(d):
+            r = index[d * p + i]
+            base = d * d * vptr[p] + i * d * deg
+            for k in range(vptr[p], vptr[p + 1]):
+                q = vcol[k]
+                for j in range(d):
+                    c = index[d * q + j]
+                    if r >= 0 and c >= 0:
+                        renumber[base + d * (k - vptr[p]) + j] = nnz
+                        indices[nnz] = c
+                        nnz += 1
+                    else:
+                        renumber[base + d * (k - vptr[p]) + j] = -1
+            if r >= 0:
+                indptr[r + 1] = nnz
+    return indptr, indices[:nnz].copy(), renumber
+
+
+@njit(cache=True)
+def _block_slots(conn, vslot, vptr, d, renumber):  # pragma: no cover - compiled
+    """The CSR slot of every block entry (e, a, i, b, j) of one term (d > 1).
+
+    ``conn`` (B, n) the elements' vertices, ``vslot`` (B n n,) the vertex-pair
+    slot of each (e, a, b); -1 on a fixed dof.
+    """
+    nb, nt = conn.shape
+    out = np.empty(nb * nt * d * nt * d, dtype=np.int32)
+    m = 0
+    for e in range(nb):
+        for a in range(nt):
+            p = conn[e, a]
+            deg = vptr[p + 1] - vptr[p]
+            for i in range(d):
+                base = d * d * vptr[p] + i * d * deg - d * vptr[p]
+                for b in range(nt):
+                    off = base + d * vslot[(e * nt + a) * nt + b]
+                    for j in range(d):
+                        out[m] = renumber[off + j]
+                        m += 1
+    return out
+
+
 class BlockAssembler:
     """Sparse assembly of element Hessian blocks onto a fixed sparsity pattern.
 
@@ -107,49 +168,37 @@ class BlockAssembler:
         pcol = np.concatenate([np.broadcast_to(c[:, None, :], (*c.shape, c.shape[1])).ravel()
                                for c in conns])
         vptr, vcol, vslot = _pair_pattern(prow, pcol, n_vertices)
-        nv = len(vcol)
         deg = np.diff(vptr)
         # the pattern over all dofs, in CSR order: vertex row p, dof i, then its
         # neighbours q ascending, dof j; dof row (p, i) starts at
         # d^2 vptr[p] + i d deg[p], and (q, j) sits d (slot(p, q) - vptr[p]) + j into it
-        if d == 1:  # one dof per vertex: the vertex pattern is the pattern
-            rows = np.repeat(np.arange(n_vertices), deg)
-            cols = vcol
-        else:
-            row_start = d * d * vptr[:-1, None] + np.arange(d)[None, :] * (d * deg)[:, None]
-            pos = np.arange(d * d * nv)
-            vp = np.repeat(np.arange(n_vertices), d * d * deg)
-            local = pos - d * d * vptr[vp]
-            rest = local % (d * deg[vp])
-            rows = d * vp + local // (d * deg[vp])
-            cols = d * vcol[vptr[vp] + rest // d] + rest % d
-        # keep the free rows and columns, renumbered
-        keep = free[rows] & free[cols]
         # int32 slots (the nnz is far below 2^31): half the memory of the
         # largest arrays here (the hinges' 144 slots each) and of every
         # assembly's reads
-        renumber = np.where(keep, np.cumsum(keep) - 1, -1).astype(np.int32)
-        self.indices = index[cols[keep]].astype(np.int32)
-        self.indptr = np.searchsorted(index[rows[keep]], np.arange(self.n + 1)).astype(np.int32)
-        self.nnz = int(keep.sum())
+        if d == 1:  # one dof per vertex: the vertex pattern is the pattern
+            rows = np.repeat(np.arange(n_vertices), deg)
+            cols = vcol
+            # keep the free rows and columns, renumbered
+            keep = free[rows] & free[cols]
+            renumber = np.where(keep, np.cumsum(keep) - 1, -1).astype(np.int32)
+            self.indices = index[cols[keep]].astype(np.int32)
+            self.indptr = np.searchsorted(index[rows[keep]],
+                                          np.arange(self.n + 1)).astype(np.int32)
+        else:  # compiled: the dof pairs are d^2 times the vertex pairs (the whole
+            # pattern build 0.10 -> 0.03 s warm at the paper lattice's 1.27M)
+            self.indptr, self.indices, renumber = _dof_pattern(vptr, vcol, d, index, self.n)
+        self.nnz = len(self.indices)
         # per term, the slot of every block entry (e, a, i, b, j); -1 on a fixed dof
         self._slots = []
         self._block_counts = [len(c) for c in conns]
         self._buffers = {}
         start = 0
-        ar = np.arange(d)
         for c in conns:
             nb, nt = c.shape
             vs = vslot[start:start + nb * nt * nt]
             start += nb * nt * nt
-            if d == 1:
-                self._slots.append(renumber[vs])
-                continue
-            vs = vs.reshape(nb, nt, nt)
-            full = (row_start[c].astype(np.int32)[:, :, :, None, None]
-                    + (d * (vs - vptr[c][:, :, None])).astype(np.int32)[:, :, None, :, None]
-                    + ar.astype(np.int32))
-            self._slots.append(renumber[full.reshape(-1)])
+            self._slots.append(renumber[vs] if d == 1 else
+                               _block_slots(c, vs, vptr, d, renumber))
 
     def block_buffer(self, term: int) -> np.ndarray:
         """A reusable (B_t, d n_t, d n_t) array for the blocks of term ``term``.
