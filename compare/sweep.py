@@ -108,7 +108,7 @@ def run_point(scene_doc: dict, directory: str) -> dict:
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
-    from dcone.runtime import keep_freed_memory
+    from dcone.runtime import keep_freed_memory, release_freed_memory
 
     keep_freed_memory()  # a worker process's own malloc (once per process)
     from compare.config import validate_scene
@@ -128,6 +128,10 @@ def run_point(scene_doc: dict, directory: str) -> dict:
         failed.write_text(json.dumps(dict(error=repr(exc), traceback=traceback.format_exc()),
                                      indent=2) + "\n")
         return dict(dir=str(d), status="failed", error=repr(exc))
+    finally:
+        # give the point's memory back: a long-lived (dask) worker would
+        # otherwise keep the largest point's peak resident for the whole sweep
+        release_freed_memory()
 
 
 def _ignore_sigint():

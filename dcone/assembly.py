@@ -168,6 +168,9 @@ class BlockAssembler:
         pcol = np.concatenate([np.broadcast_to(c[:, None, :], (*c.shape, c.shape[1])).ravel()
                                for c in conns])
         vptr, vcol, vslot = _pair_pattern(prow, pcol, n_vertices)
+        if d * d * int(vptr[-1]) >= 2**31:  # int32 CSR and slots, as PARDISO takes them
+            raise ValueError(f"a sparsity pattern of {d * d * int(vptr[-1])} entries "
+                             f"exceeds the int32 indices (2^31)")
         deg = np.diff(vptr)
         # the pattern over all dofs, in CSR order: vertex row p, dof i, then its
         # neighbours q ascending, dof j; dof row (p, i) starts at

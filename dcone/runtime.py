@@ -10,12 +10,11 @@ import ctypes
 import ctypes.util
 import functools
 
-# glibc's mallopt parameters (malloc.h)
+# glibc's mallopt parameters (malloc.h); a trim threshold of -1 disables
+# trimming altogether (mallopt(3))
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_MAX = -4
-# keep up to this much free memory at the top of the heap instead of returning
-# it (mallopt takes an int: the largest is 2 GB)
-_TRIM_THRESHOLD = 2**31 - 1
+_NO_TRIM = -1
 
 
 @functools.cache
@@ -36,8 +35,10 @@ def keep_freed_memory() -> bool:
     exits.
 
     Applies to the calling process from its next allocation on (``mallopt``);
-    once per process. Returns False, changing nothing, where the C library is
-    not glibc.
+    once per process. Returns True when both settings took; False where the C
+    library is not glibc (nothing changed) or glibc refused one of them.
+    A long-lived worker that runs many solves should give the memory back
+    between them (:func:`release_freed_memory`).
     """
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
@@ -47,9 +48,24 @@ def keep_freed_memory() -> bool:
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
-    trim = mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD)
+    trim = mallopt(_M_TRIM_THRESHOLD, _NO_TRIM)
     no_mmap = mallopt(_M_MMAP_MAX, 0)
     return bool(trim and no_mmap)
+
+
+def release_freed_memory() -> None:
+    """Return the heap's free memory to the system (glibc ``malloc_trim(0)``).
+
+    For a worker between two solves when :func:`keep_freed_memory` is in
+    force: otherwise its resident memory stays at the largest solve's peak
+    (which a dask worker's memory monitor would read as in use). A no-op where
+    it was not applied.
+    """
+    if not freed_memory_kept():
+        return
+    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    libc.malloc_trim.argtypes = [ctypes.c_size_t]
+    libc.malloc_trim(0)
 
 
 def freed_memory_kept() -> bool:

@@ -294,8 +294,9 @@ def test_a_replaced_factorisation_is_not_used():
 def test_first_shift_skips_the_unshifted_factorisation_of_a_singular_hessian():
     # f = sum_i q(x_{i+1} - x_i - c_i), q(d) = d^2 / 2 + d^4 / 4: invariant under a
     # translation, so H is singular at every x (as the lattice d-cone's under its
-    # rotation). With first_shift no factorisation is tried below that shift
-    # (relative to the largest diagonal entry); without it the first one is unshifted
+    # rotation). A fresh shift search starts at first_shift (relative to the largest
+    # diagonal entry), never at the unshifted Hessian; without it, unshifted. (Later
+    # steps start from the previous shift / 4, which may go below first_shift.)
     from dcone.linalg import SymmetricSolver
 
     c = np.linspace(-0.5, 0.5, 40)
@@ -324,8 +325,7 @@ def test_first_shift_skips_the_unshifted_factorisation_of_a_singular_hessian():
         assert np.allclose(D @ res.x, c, atol=1e-9)  # every spring at its rest length
         assert solver.tried[0] == pytest.approx(first_shift, rel=1e-12, abs=0.0)
         if first_shift:
-            newton_shifts = solver.tried[:-1]  # the last is the eigenvalue check's own
-            assert min(newton_shifts) >= first_shift * (1 - 1e-12)
+            assert min(solver.tried) > 0  # no unshifted factorisation at all
             # the shifted steps leave the zero mode alone; the unshifted Cholesky
             # of the singular H succeeded here on round-off and moved the chain by
             # ~10 along it (not asserted: that depends on the backend's round-off)
