@@ -67,7 +67,7 @@ def _pair_pattern(rows, cols, n_vertices):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _dof_pattern(vptr, vcol, d, index, n_free):  # pragma: no cover - compiled
-    """The free dofs' CSR pattern (d > 1 dofs per vertex) from the vertex pairs.
+    """The free dofs' CSR pattern (d dofs per vertex) from the vertex pairs.
 
     The all-dof pattern holds vertex row p, dof i, neighbour slot k, dof j at
     d^2 vptr[p] + i d deg[p] + d (k - vptr[p]) + j; ``renumber`` maps each of
@@ -104,7 +104,7 @@ def _dof_pattern(vptr, vcol, d, index, n_free):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _block_slots(conn, vslot, vptr, d, renumber):  # pragma: no cover - compiled
-    """The CSR slot of every block entry (e, a, i, b, j) of one term (d > 1).
+    """The CSR slot of every block entry (e, a, i, b, j) of one term.
 
     ``conn`` (B, n) the elements' vertices, ``vslot`` (B n n,) the vertex-pair
     slot of each (e, a, b); -1 on a fixed dof.
@@ -171,37 +171,22 @@ class BlockAssembler:
         if d * d * int(vptr[-1]) >= 2**31:  # int32 CSR and slots, as PARDISO takes them
             raise ValueError(f"a sparsity pattern of {d * d * int(vptr[-1])} entries "
                              f"exceeds the int32 indices (2^31)")
-        deg = np.diff(vptr)
-        # the pattern over all dofs, in CSR order: vertex row p, dof i, then its
-        # neighbours q ascending, dof j; dof row (p, i) starts at
-        # d^2 vptr[p] + i d deg[p], and (q, j) sits d (slot(p, q) - vptr[p]) + j into it
-        # int32 slots (the nnz is far below 2^31): half the memory of the
-        # largest arrays here (the hinges' 144 slots each) and of every
-        # assembly's reads
-        if d == 1:  # one dof per vertex: the vertex pattern is the pattern
-            rows = np.repeat(np.arange(n_vertices), deg)
-            cols = vcol
-            # keep the free rows and columns, renumbered
-            keep = free[rows] & free[cols]
-            renumber = np.where(keep, np.cumsum(keep) - 1, -1).astype(np.int32)
-            self.indices = index[cols[keep]].astype(np.int32)
-            self.indptr = np.searchsorted(index[rows[keep]],
-                                          np.arange(self.n + 1)).astype(np.int32)
-        else:  # compiled: the dof pairs are d^2 times the vertex pairs (the whole
-            # pattern build 0.10 -> 0.03 s warm at the paper lattice's 1.27M)
-            self.indptr, self.indices, renumber = _dof_pattern(vptr, vcol, d, index, self.n)
+        # the free dofs' pattern and, per term, the slot of every block entry
+        # (e, a, i, b, j), -1 on a fixed dof: compiled passes (the lattice's
+        # whole pattern build 0.10 -> 0.03 s warm at R_p = 60 against numpy
+        # index arithmetic), int32 (half the memory of the hinges' 144 slots
+        # each, and of every assembly's reads)
+        self.indptr, self.indices, renumber = _dof_pattern(vptr, vcol, d, index, self.n)
         self.nnz = len(self.indices)
-        # per term, the slot of every block entry (e, a, i, b, j); -1 on a fixed dof
         self._slots = []
-        self._block_counts = [len(c) for c in conns]
+        self._block_shapes = [(len(c), d * c.shape[1], d * c.shape[1]) for c in conns]
         self._buffers = {}
         start = 0
         for c in conns:
             nb, nt = c.shape
-            vs = vslot[start:start + nb * nt * nt]
+            self._slots.append(_block_slots(c, vslot[start:start + nb * nt * nt], vptr, d,
+                                            renumber))
             start += nb * nt * nt
-            self._slots.append(renumber[vs] if d == 1 else
-                               _block_slots(c, vs, vptr, d, renumber))
 
     def block_buffer(self, term: int) -> np.ndarray:
         """A reusable (B_t, d n_t, d n_t) array for the blocks of term ``term``.
@@ -211,12 +196,9 @@ class BlockAssembler:
         glibc's largest mmap threshold of 32 MB, is page-faulted in anew each
         time). Valid until the next call's blocks overwrite it.
         """
-        buf = self._buffers.get(term)
-        if buf is None:
-            size = self._slots[term].size // self._block_counts[term]
-            side = int(round(size ** 0.5))
-            buf = self._buffers[term] = np.empty((self._block_counts[term], side, side))
-        return buf
+        if term not in self._buffers:
+            self._buffers[term] = np.empty(self._block_shapes[term])
+        return self._buffers[term]
 
     def assemble(self, blocks: Sequence[np.ndarray]) -> sp.csr_matrix:
         """Sum the blocks (same order as the connectivity) into a CSR matrix."""

@@ -18,6 +18,20 @@ _NO_TRIM = -1
 
 
 @functools.cache
+def _glibc():
+    """The process's C library if it is glibc, else None."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.gnu_get_libc_version  # noqa: B018 - raises AttributeError off glibc
+    except (OSError, AttributeError):
+        return None
+    libc.mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    libc.mallopt.restype = ctypes.c_int
+    libc.malloc_trim.argtypes = [ctypes.c_size_t]
+    return libc
+
+
+@functools.cache
 def keep_freed_memory() -> bool:
     """Have glibc's malloc keep freed memory for reuse instead of unmapping it.
 
@@ -40,16 +54,11 @@ def keep_freed_memory() -> bool:
     A long-lived worker that runs many solves should give the memory back
     between them (:func:`release_freed_memory`).
     """
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.gnu_get_libc_version  # noqa: B018 - raises AttributeError off glibc
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
+    libc = _glibc()
+    if libc is None:
         return False
-    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
-    mallopt.restype = ctypes.c_int
-    trim = mallopt(_M_TRIM_THRESHOLD, _NO_TRIM)
-    no_mmap = mallopt(_M_MMAP_MAX, 0)
+    trim = libc.mallopt(_M_TRIM_THRESHOLD, _NO_TRIM)
+    no_mmap = libc.mallopt(_M_MMAP_MAX, 0)
     return bool(trim and no_mmap)
 
 
@@ -61,11 +70,8 @@ def release_freed_memory() -> None:
     (which a dask worker's memory monitor would read as in use). A no-op where
     it was not applied.
     """
-    if not freed_memory_kept():
-        return
-    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-    libc.malloc_trim.argtypes = [ctypes.c_size_t]
-    libc.malloc_trim(0)
+    if freed_memory_kept():
+        _glibc().malloc_trim(0)
 
 
 def freed_memory_kept() -> bool:

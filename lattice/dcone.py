@@ -42,6 +42,7 @@ NEAR = 10.0  # deflection mode: within NEAR x eps_tol of epsilon the passes solv
 # fewer factorisations per solve; the same minima on 4 seeds, within 5e-7
 # relative on 3, another metastable azimuth (1.8e-4 lower) on one
 ROTATION_SHIFT = 1e-8
+BEND = 1  # the bending term's index among DconeEnergy's assembler terms
 
 
 def hinge_stiffness(h: float, k: float = 1.0, a: float = 1.0) -> float:
@@ -111,6 +112,7 @@ class DconeEnergy:
         if self.force is None:
             free[self.lattice.centre] = False
         self.free = free.ravel()
+        # the assembler's terms, in the order of ``terms``: stretch, bend (BEND), rim, push
         conn = [self.lattice.edges, self.lattice.hinges, np.arange(n)[:, None]]
         if self.force is not None:
             conn.append(np.array([[self.lattice.centre]]))
@@ -132,7 +134,7 @@ class DconeEnergy:
             stretch=stretching_energy(x, lat.edges, self.k, self.a, hessian),
             bend=bending_energy(x, lat.hinges, self.J, hessian,
                                 (lat.triangles, lat.hinge_triangles),
-                                self.assembler.block_buffer(1) if hessian else None),
+                                self.assembler.block_buffer(BEND) if hessian else None),
             rim=rim_potential(x, self.R, self.C_p, hessian),
         )
         if self.force is not None:
