@@ -200,10 +200,33 @@ class BlockAssembler:
             self._buffers[term] = np.empty(self._block_shapes[term])
         return self._buffers[term]
 
-    def assemble(self, blocks: Sequence[np.ndarray]) -> sp.csr_matrix:
-        """Sum the blocks (same order as the connectivity) into a CSR matrix."""
-        data = np.zeros(self.nnz)
+    def slots(self, term: int) -> np.ndarray:
+        """Where each entry of term ``term``'s blocks goes: (B_t (d n_t)^2,) int32
+        positions in the CSR data, row-major per block, -1 on a fixed dof."""
+        return self._slots[term]
+
+    def assemble(self, blocks: Sequence[np.ndarray | None],
+                 data: np.ndarray | None = None) -> sp.csr_matrix:
+        """Sum the blocks (same order as the connectivity) into a CSR matrix.
+
+        Parameters
+        ----------
+        blocks : sequence of (B_t, d n_t, d n_t) arrays or None
+            One per term; None: the term adds nothing (its values are in
+            ``data`` already).
+        data : (nnz,) array, optional
+            Values to add the blocks to (used and returned as the matrix's
+            data, not copied): e.g. constant terms assembled once, or terms a
+            caller scattered itself through :meth:`slots`. Default: zeros.
+        """
+        if data is None:
+            data = np.zeros(self.nnz)
+        elif data.shape != (self.nnz,) or data.dtype != np.float64:
+            raise ValueError(f"data must be a float64 array of shape ({self.nnz},), got "
+                             f"{data.dtype} {data.shape}")
         for b, slot in zip(blocks, self._slots, strict=True):
+            if b is None:
+                continue
             values = np.ascontiguousarray(b, dtype=np.float64).reshape(-1)
             if values.size != slot.size:
                 raise ValueError(f"blocks of {values.size} entries for a pattern of {slot.size}")

@@ -319,7 +319,7 @@ def factorize(A: sp.spmatrix, backend: str = "auto", require_pd: bool = False) -
 
 
 def lowest_eigenvalues(
-    A: sp.spmatrix, k: int = 4, shift: float = 1e-8, backend: str = "auto", tol: float = 1e-8,
+    A: sp.spmatrix, k: int = 4, shift: float = 1e-8, backend: str = "auto", tol: float = 1e-6,
     max_shift: float = 1e12, solver: SymmetricSolver | None = None,
 ):
     """The ``k`` lowest eigenvalues of a sparse symmetric matrix.
@@ -345,7 +345,12 @@ def lowest_eigenvalues(
     backend : str
         Factorisation backend (:class:`SymmetricSolver`).
     tol : float
-        Relative accuracy of the eigenvalues (``eigsh``).
+        Relative accuracy of the inverted eigenvalues 1 / (lambda + s)
+        (``eigsh``): lambda to ~tol (|lambda| + s), far below ``eig_tol`` at
+        the first shift. 1e-6 rather than 1e-8: the same four eigenvalues of
+        the paper lattice's minimum to every printed digit in 18 instead of 23
+        solves, and of the FEM d-cone's at mesh 4 (two soft modes 1 % apart)
+        in 85 instead of 119 (3.4 -> 2.5 s).
     max_shift : float
         Give up (``SingularFactorization``) when ``s`` would exceed this.
     solver : SymmetricSolver, optional

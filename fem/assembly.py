@@ -11,8 +11,75 @@ them onto a fixed sparsity pattern (one ``bincount``).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from dcone.assembly import BlockAssembler
+
+
+@njit(cache=True)
+def _contract_functions(D, x, out):  # pragma: no cover - compiled
+    """``out[b, e, q] = sum_i D[i, b, e, q] x[i, e]``: a field's gradient at the
+    quadrature points from the element functions' gradients D (n, 2, E, Q)."""
+    n, B, E, Q = D.shape
+    out[...] = 0.0
+    for i in range(n):
+        for b in range(B):
+            for e in range(E):
+                xi = x[i, e]
+                for q in range(Q):
+                    out[b, e, q] += D[i, b, e, q] * xi
+
+
+@njit(cache=True)
+def _project_functions(D, F, out):  # pragma: no cover - compiled
+    """``out[i, e] = sum_{b, q} D[i, b, e, q] F[b, e, q]``: the element forces of
+    a flux F (2, E, Q) (weights folded in) on the functions' gradients D."""
+    n, B, E, Q = D.shape
+    for i in range(n):
+        for e in range(E):
+            acc = 0.0
+            for b in range(B):
+                for q in range(Q):
+                    acc += D[i, b, e, q] * F[b, e, q]
+            out[i, e] = acc
+
+
+@njit(cache=True)
+def _two_term(A, B, a, b, out, offset):  # pragma: no cover - compiled
+    """``out[e, i, offset + q] = A[e, i, q] a[e, q] + B[e, i, q] b[e, q]``: a
+    pair of per-point coefficients on the element functions' gradient
+    components, in one pass (no temporaries)."""
+    E, n, Q = A.shape
+    for e in range(E):
+        for i in range(n):
+            for q in range(Q):
+                out[e, i, offset + q] = A[e, i, q] * a[e, q] + B[e, i, q] * b[e, q]
+
+
+@njit(cache=True)
+def _scatter_coupled(data, slot, K_uw, K_ww, m):  # pragma: no cover - compiled
+    """Add the state-dependent element blocks into the CSR ``data``: K_uw at
+    (u, w) and its transpose at (w, u), K_ww at (w, w), of each element's
+    (m + nw)^2 block in ``slot`` (row-major, -1 on a fixed dof)."""
+    E, nu, nw = K_uw.shape
+    n = m + nw
+    for e in range(E):
+        base = e * n * n
+        for i in range(nu):
+            for j in range(nw):
+                v = K_uw[e, i, j]
+                k = slot[base + i * n + m + j]
+                if k >= 0:
+                    data[k] += v
+                k = slot[base + (m + j) * n + i]
+                if k >= 0:
+                    data[k] += v
+        for i in range(nw):
+            row = base + (m + i) * n + m
+            for j in range(nw):
+                k = slot[row + j]
+                if k >= 0:
+                    data[k] += K_ww[e, i, j]
 
 
 class FvKAssembler:
@@ -47,21 +114,29 @@ class FvKAssembler:
                          or np.abs(basis.basis[i][1].grad).max() > 0 for i in range(L)])
         self.iu = np.flatnonzero(~is_w)
         self.iw = np.flatnonzero(is_w)
-        self.GU = np.stack([basis.basis[i][0].grad for i in self.iu])  # (12, 2, 2, E, Q)
-        self.SGU = 0.5 * (self.GU + np.swapaxes(self.GU, 1, 2))
-        self.GW = np.stack([basis.basis[i][1].grad for i in self.iw])  # (6, 2, E, Q)
-        self.HW = np.stack([basis.basis[i][1].hess for i in self.iw])  # (6, 2, 2, E, Q)
-        self.VW = np.stack([np.asarray(basis.basis[i][1]) for i in self.iw])  # (6, E, Q)
+        GU = np.stack([basis.basis[i][0].grad for i in self.iu])  # (nu, 2, 2, E, Q)
+        # each vector Lagrange function moves one component a: keep only its
+        # scalar gradient (nu, 2, E, Q), a quarter of GU, which is zero elsewhere
+        comp = np.argmax(np.abs(GU).max(axis=(2, 3, 4)), axis=1)
+        if np.abs(GU[np.arange(len(self.iu)), 1 - comp]).max() > 0:
+            raise ValueError("FvKAssembler needs a vector Lagrange u: every u basis "
+                             "function moving one component")
+        self._u_comp = [np.flatnonzero(comp == a) for a in range(2)]
+        self._DU = [np.ascontiguousarray(GU[sel, a]) for a, sel in enumerate(self._u_comp)]
+        SGU = 0.5 * (GU + np.swapaxes(GU, 1, 2))
+        self.GW = np.stack([basis.basis[i][1].grad for i in self.iw])  # (nw, 2, E, Q)
+        HW = np.stack([basis.basis[i][1].hess for i in self.iw])  # (nw, 2, 2, E, Q)
+        VW = np.stack([np.asarray(basis.basis[i][1]) for i in self.iw])  # (nw, E, Q)
         dx = self.dx
-        self.S_GU = self._stress(self.SGU)
-        self.K_uu = np.einsum("iabeq,jabeq,eq->eij", self.S_GU, self.SGU, dx, optimize=True)
-        trH = self.HW[:, 0, 0] + self.HW[:, 1, 1]
-        cofH = np.stack([np.stack([self.HW[:, 1, 1], -self.HW[:, 1, 0]], 1),
-                         np.stack([-self.HW[:, 0, 1], self.HW[:, 0, 0]], 1)], 1)
+        S_GU = self._stress(SGU)
+        self.K_uu = np.einsum("iabeq,jabeq,eq->eij", S_GU, SGU, dx, optimize=True)
+        trH = HW[:, 0, 0] + HW[:, 1, 1]
+        cofH = np.stack([np.stack([HW[:, 1, 1], -HW[:, 1, 0]], 1),
+                         np.stack([-HW[:, 0, 1], HW[:, 0, 0]], 1)], 1)
         # element-major (E, n, n), as the Hessian's blocks are filled
         self.K_bend = (D * np.einsum("ieq,jeq,eq->eij", trH, trH, dx, optimize=True)
-                       + KG * np.einsum("iabeq,jabeq,eq->eij", cofH, self.HW, dx, optimize=True))
-        self.f_q = pressure * np.einsum("ieq,eq->ie", self.VW, dx)
+                       + KG * np.einsum("iabeq,jabeq,eq->eij", cofH, HW, dx, optimize=True))
+        self.f_q = pressure * np.einsum("ieq,eq->ie", VW, dx)
         self.pressure = pressure
         # element-major copies for the tangent, sqrt(dx) folded in (state-free):
         # G_a (E, nw, Q) the w gradients, Gr (E, nw, 2Q) both side by side, and
@@ -69,8 +144,9 @@ class FvKAssembler:
         sq = np.sqrt(dx)
         self._G = [np.ascontiguousarray(np.moveaxis(self.GW[:, a] * sq, 1, 0)) for a in range(2)]
         self._Gr = np.concatenate(self._G, axis=2)
-        self._S = [[np.ascontiguousarray(np.moveaxis(self.S_GU[:, a, b] * sq, 1, 0))
+        self._S = [[np.ascontiguousarray(np.moveaxis(S_GU[:, a, b] * sq, 1, 0))
                     for b in range(2)] for a in range(2)]
+        self._const = None  # CSR data of the state-free blocks (K_uu, bending)
         self.order = np.concatenate([self.iu, self.iw])
         self.N = basis.N
         ordered = self.dofs[self.order]  # (u, w) rows: the gradient's and the blocks' order
@@ -92,8 +168,9 @@ class FvKAssembler:
 
     def fields(self, x):
         """Element values of x, grad w, the strain E and the stress N at the
-        quadrature points; kept for the last x (a Newton evaluation asks for
-        energy, gradient and tangent at one state: one computation, not three)."""
+        quadrature points, and the bending forces K_bend x_w; kept for the last
+        x (a Newton evaluation asks for energy, gradient and tangent at one
+        state: one computation, not three)."""
         if self._last is not None and np.array_equal(self._last[0], x):
             return self._last[1]
         out = self._fields(x)
@@ -105,65 +182,92 @@ class FvKAssembler:
     def _fields(self, x):
         xe = x[self.dofs]
         xu, xw = xe[self.iu], xe[self.iw]
-        gU = np.einsum("iabeq,ie->abeq", self.GU, xu)
-        gW = np.einsum("iaeq,ie->aeq", self.GW, xw)
+        n_e, Q = self.dx.shape
+        gU = np.empty((2, 2, n_e, Q))  # gU[a, b] = d u_a / d x_b
+        for a in range(2):
+            _contract_functions(self._DU[a], xu[self._u_comp[a]], gU[a])
+        gW = np.empty((2, n_e, Q))
+        _contract_functions(self.GW, xw, gW)
         E = 0.5 * (gU + np.swapaxes(gU, 0, 1)) + 0.5 * gW[:, None] * gW[None, :]
         N = self._stress(E)
-        return xu, xw, gW, E, N
+        # the bending forces K_bend x_w (ie): the gradient's, and the energy's with x_w
+        Kw = np.matmul(self.K_bend, xw.T[:, :, None])[:, :, 0].T
+        return xu, xw, gW, E, N, Kw
 
     def energy(self, x):
         """(stretch, bend, pressure work) energies."""
-        xu, xw, gW, E, N = self.fields(x)
+        xu, xw, gW, E, N, Kw = self.fields(x)
         stretch = 0.5 * np.einsum("abeq,abeq,eq->", N, E, self.dx)
-        bend = 0.5 * np.einsum("ie,eij,je->", xw, self.K_bend, xw)
+        bend = 0.5 * float(np.einsum("ie,ie->", xw, Kw))
         load = -float(np.einsum("ie,ie->", self.f_q, xw)) if self.pressure else 0.0
         return float(stretch), float(bend), load
 
     def gradient(self, x):
-        xu, xw, gW, E, N = self.fields(x)
-        ru = np.einsum("abeq,iabeq,eq->ie", N, self.SGU, self.dx)
-        NgW = np.einsum("abeq,beq->aeq", N, gW)
-        rw = (np.einsum("aeq,iaeq,eq->ie", NgW, self.GW, self.dx)
-              + np.einsum("eij,je->ie", self.K_bend, xw) - self.f_q)
+        xu, xw, gW, E, N, Kw = self.fields(x)
+        Ndx = N * self.dx  # N is symmetric, so N : sym(grad phi_u) = N_ab d_b phi_a
+        ru = np.empty(xu.shape)
+        for a in range(2):
+            out = np.empty((len(self._u_comp[a]), xu.shape[1]))
+            _project_functions(self._DU[a], Ndx[a], out)
+            ru[self._u_comp[a]] = out
+        NgW = np.einsum("abeq,beq->aeq", Ndx, gW)
+        rw = np.empty(xw.shape)
+        _project_functions(self.GW, NgW, rw)
+        rw += Kw - self.f_q
         return np.bincount(self._grad_dofs, np.concatenate([ru, rw]).ravel(),
                            minlength=self.N)
 
     def hessian(self, x, extra_blocks=()):
-        """Tangent on the free dofs (CSR), element blocks by batched matrix products.
+        r"""Tangent on the free dofs (CSR), element blocks by batched matrix products.
 
         ``extra_blocks``: the (B, n, n) blocks of the ``extra`` terms, added on
         the same pattern.
 
-        Per element and quadrature point the membrane part of K_ww is
-        c [(1 - nu) A_i : A_j + nu tr A_i tr A_j] with A_i = sym(grad W x grad phi_i),
-        written in Voigt form (xx, yy, sqrt 2 xy) so that each block is one
-        (E, n, k) @ (E, k, n) product with sqrt(dx) folded into both factors.
+        Per element and quadrature point both state-dependent parts of K_ww are
+        one 2 x 2 form in the test and trial gradients a = grad phi_i,
+        b = grad phi_j: with A_i = sym(g a^T), g = grad W, the membrane part
+        c [(1 - nu) A_i : A_j + nu tr A_i tr A_j] = a^T [c (1 - nu)/2 |g|^2 I
+        + c (1 + nu)/2 g g^T] b, and the geometric part is a^T N b. So K_ww is
+        one (E, nw, 2Q) @ (E, 2Q, nw) product with the sum C of the two
+        (sqrt(dx) folded into both factors), a third of the flops of the Voigt
+        form. The constant parts (K_uu, the bending block) are scattered once;
+        each tangent adds K_uw, its transpose and K_ww to a copy of them by one
+        compiled pass (measured on the paper d-cone at mesh 6: 89 -> 49 ms).
         """
-        xu, xw, gW, E, N = self.fields(x)
-        c, nu = self.c, self.nu
-        G0, G1, Gr = self._G[0], self._G[1], self._Gr  # (E, nw, Q), (E, nw, 2Q)
-        gx, gy = gW[0][:, None, :], gW[1][:, None, :]  # (E, 1, Q)
-        a0, a1 = gx * G0, gy * G1
-        V = np.concatenate([a0, a1, np.sqrt(0.5) * (gx * G1 + gy * G0)], axis=2)
-        T = a0 + a1
-        K_ww = c * ((1 - nu) * np.matmul(V, V.transpose(0, 2, 1))
-                    + nu * np.matmul(T, T.transpose(0, 2, 1)))
-        # geometric part: grad phi_i . N grad phi_j
-        n00, n01 = N[0, 0][:, None, :], N[0, 1][:, None, :]
-        n10, n11 = N[1, 0][:, None, :], N[1, 1][:, None, :]
-        NG = np.concatenate([n00 * G0 + n01 * G1, n10 * G0 + n11 * G1], axis=2)
-        K_ww += np.matmul(Gr, NG.transpose(0, 2, 1))
-        K_ww += self.K_bend
-        # coupling: (S grad_s phi_u)_ab gW_b . grad phi_w,a
-        S = self._S
-        M = np.concatenate([S[0][0] * gx + S[0][1] * gy, S[1][0] * gx + S[1][1] * gy], axis=2)
-        K_uw = np.matmul(M, Gr.transpose(0, 2, 1))
-        # blocks in (u, w) order, the order the assembler's dof map is kept in
-        Ke = np.concatenate([np.concatenate([self.K_uu, K_uw], axis=2),
-                             np.concatenate([K_uw.transpose(0, 2, 1), K_ww], axis=2)], axis=1)
         if len(extra_blocks) != self.n_extra:
             raise ValueError(f"{len(extra_blocks)} extra blocks for {self.n_extra} extra terms")
-        return self.assembler.assemble([Ke, *extra_blocks])
+        xu, xw, gW, E, N, Kw = self.fields(x)
+        c, nu = self.c, self.nu
+        G0, G1, Gr = self._G[0], self._G[1], self._Gr  # (E, nw, Q), (E, nw, 2Q)
+        n_e, n_w, Q = G0.shape
+        gx, gy = gW[0], gW[1]  # (E, Q)
+        shear = 0.5 * c * (1 - nu) * (gx * gx + gy * gy)
+        b = 0.5 * c * (1 + nu)
+        c01 = N[0, 1] + b * gx * gy  # N is symmetric exactly (E is)
+        CG = np.empty((n_e, n_w, 2 * Q))
+        _two_term(G0, G1, N[0, 0] + shear + b * gx * gx, c01, CG, 0)
+        _two_term(G0, G1, c01, N[1, 1] + shear + b * gy * gy, CG, Q)
+        K_ww = np.matmul(Gr, CG.transpose(0, 2, 1))
+        # coupling: (S grad_s phi_u)_ab gW_b . grad phi_w,a
+        S = self._S
+        M = np.empty((n_e, len(self.iu), 2 * Q))
+        _two_term(S[0][0], S[0][1], gx, gy, M, 0)
+        _two_term(S[1][0], S[1][1], gx, gy, M, Q)
+        K_uw = np.matmul(M, Gr.transpose(0, 2, 1))
+        data = self._constant_data().copy()
+        _scatter_coupled(data, self.assembler.slots(0), K_uw, K_ww, len(self.iu))
+        return self.assembler.assemble([None, *extra_blocks], data=data)
+
+    def _constant_data(self) -> np.ndarray:
+        """The CSR data of the state-free blocks, K_uu and the bending block
+        (once per assembler)."""
+        if self._const is None:
+            m = len(self.iu)
+            Ke = np.zeros((self.K_uu.shape[0], m + len(self.iw), m + len(self.iw)))
+            Ke[:, :m, :m] = self.K_uu
+            Ke[:, m:, m:] = self.K_bend
+            self._const = self.assembler.assemble([Ke] + [None] * self.n_extra).data
+        return self._const
 
 
 class RimContact:

@@ -124,6 +124,15 @@ def test_block_assembly_equals_a_coo_sum(d):
     assert A.has_canonical_format
     assert abs(A - ref).max() <= 1e-14
     assert A.nnz == ref.nnz  # no more entries than the connectivity couples
+    # a term given as data already summed (constant parts assembled once), the
+    # other scattered onto it: the same matrix; wrong data is refused
+    asm = BlockAssembler(conns, nv, d, free)
+    first = asm.assemble([blocks[0], None])
+    both = asm.assemble([None, blocks[1]], data=first.data.copy())
+    assert abs(both - A).max() <= 1e-14
+    with pytest.raises(ValueError, match=rf"data must be a float64 array of shape "
+                                         rf"\({asm.nnz},\), got float32 \({asm.nnz},\)"):
+        asm.assemble(blocks, data=np.zeros(asm.nnz, dtype=np.float32))
 
 
 def test_bending_through_the_triangles_equals_the_hinge_kernel():
