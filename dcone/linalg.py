@@ -345,12 +345,13 @@ def lowest_eigenvalues(
     backend : str
         Factorisation backend (:class:`SymmetricSolver`).
     tol : float
-        Relative accuracy of the inverted eigenvalues 1 / (lambda + s)
-        (``eigsh``): lambda to ~tol (|lambda| + s), far below ``eig_tol`` at
-        the first shift. 1e-6 rather than 1e-8: the same four eigenvalues of
-        the paper lattice's minimum to every printed digit in 18 instead of 23
-        solves, and of the FEM d-cone's at mesh 4 (two soft modes 1 % apart)
-        in 85 instead of 119 (3.4 -> 2.5 s).
+        Accuracy of the eigenvalues relative to the first shift: ``eigsh``
+        resolves 1 / (lambda + s) to a relative ``tol shift / s``, so lambda
+        to ~tol shift whether or not s was raised (1e-14 at the defaults, far
+        below any ``eig_tol``). 1e-6 rather than 1e-8: the same four
+        eigenvalues of the paper lattice's minimum to every printed digit in
+        18 instead of 23 solves, and of the FEM d-cone's at mesh 4 (two soft
+        modes 1 % apart) in 85 instead of 119 (3.4 -> 2.5 s).
     max_shift : float
         Give up (``SingularFactorization``) when ``s`` would exceed this.
     solver : SymmetricSolver, optional
@@ -376,7 +377,7 @@ def lowest_eigenvalues(
         if s > max_shift:
             raise SingularFactorization(f"no shift up to {max_shift:g} makes the matrix definite")
     op = spla.LinearOperator((n, n), matvec=fac.solve, dtype=float)
-    vals, vecs = spla.eigsh(A, k=k, sigma=-s, which="LM", OPinv=op, tol=tol,
+    vals, vecs = spla.eigsh(A, k=k, sigma=-s, which="LM", OPinv=op, tol=tol * shift / s,
                             ncv=min(n, max(2 * k + 4, 12)))
     order = np.argsort(vals)
     return vals[order], vecs[:, order]
