@@ -202,8 +202,11 @@ class BlockAssembler:
 
     def slots(self, term: int) -> np.ndarray:
         """Where each entry of term ``term``'s blocks goes: (B_t (d n_t)^2,) int32
-        positions in the CSR data, row-major per block, -1 on a fixed dof."""
-        return self._slots[term]
+        positions in the CSR data, row-major per block, -1 on a fixed dof
+        (a read-only view)."""
+        view = self._slots[term].view()
+        view.flags.writeable = False
+        return view
 
     def assemble(self, blocks: Sequence[np.ndarray | None],
                  data: np.ndarray | None = None) -> sp.csr_matrix:
@@ -221,9 +224,12 @@ class BlockAssembler:
         """
         if data is None:
             data = np.zeros(self.nnz)
-        elif data.shape != (self.nnz,) or data.dtype != np.float64:
-            raise ValueError(f"data must be a float64 array of shape ({self.nnz},), got "
-                             f"{data.dtype} {data.shape}")
+        elif not (isinstance(data, np.ndarray) and data.shape == (self.nnz,)
+                  and data.dtype == np.float64 and data.flags.c_contiguous
+                  and data.flags.writeable):
+            raise ValueError(f"data must be a writeable contiguous float64 array of shape "
+                             f"({self.nnz},), got {getattr(data, 'dtype', type(data).__name__)} "
+                             f"{getattr(data, 'shape', '')}")
         for b, slot in zip(blocks, self._slots, strict=True):
             if b is None:
                 continue

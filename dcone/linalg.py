@@ -346,12 +346,14 @@ def lowest_eigenvalues(
         Factorisation backend (:class:`SymmetricSolver`).
     tol : float
         Accuracy of the eigenvalues relative to the first shift: ``eigsh``
-        resolves 1 / (lambda + s) to a relative ``tol shift / s``, so lambda
-        to ~tol shift whether or not s was raised (1e-14 at the defaults, far
-        below any ``eig_tol``). 1e-6 rather than 1e-8: the same four
-        eigenvalues of the paper lattice's minimum to every printed digit in
-        18 instead of 23 solves, and of the FEM d-cone's at mesh 4 (two soft
-        modes 1 % apart) in 85 instead of 119 (3.4 -> 2.5 s).
+        resolves 1 / (lambda + s) to a relative ``tol shift / s`` (not below
+        machine epsilon), so |d lambda| ~ tol shift (1 + lambda / s): ~tol shift
+        for the modes that decide a minimum (|lambda| <~ s) whether or not s
+        was raised, far below any ``eig_tol``, above a floor of ~eps
+        (||A|| + s) from the factorisation itself. 1e-6 rather than 1e-8: the
+        same four eigenvalues of the paper lattice's minimum to every printed
+        digit in 18-23 instead of 23 solves, and of the FEM d-cone's at mesh 4
+        (two soft modes 1 % apart) in 85-91 instead of 119.
     max_shift : float
         Give up (``SingularFactorization``) when ``s`` would exceed this.
     solver : SymmetricSolver, optional
@@ -377,7 +379,8 @@ def lowest_eigenvalues(
         if s > max_shift:
             raise SingularFactorization(f"no shift up to {max_shift:g} makes the matrix definite")
     op = spla.LinearOperator((n, n), matvec=fac.solve, dtype=float)
-    vals, vecs = spla.eigsh(A, k=k, sigma=-s, which="LM", OPinv=op, tol=tol * shift / s,
+    vals, vecs = spla.eigsh(A, k=k, sigma=-s, which="LM", OPinv=op,
+                            tol=max(tol * shift / s, np.finfo(float).eps),
                             ncv=min(n, max(2 * k + 4, 12)))
     order = np.argsort(vals)
     return vals[order], vecs[:, order]

@@ -3,9 +3,11 @@
 The reference configuration never changes, so every basis function's gradient
 and Hessian at every quadrature point is evaluated once (by scikit-fem) and the
 parts of the tangent that do not depend on the state -- the linear membrane
-block of u and the whole bending block of w -- are integrated once. Each Newton
-step then only contracts the state-dependent terms with ``einsum`` and scatters
-them onto a fixed sparsity pattern (one ``bincount``).
+block of u and the whole bending block of w -- are integrated once, and their
+sparse values scattered once. Each evaluation then only contracts the
+state-dependent terms (compiled contractions and batched matrix products),
+the gradient scattered by one ``bincount``, the tangent's blocks added onto
+the fixed sparsity pattern's values by one compiled pass.
 """
 
 from __future__ import annotations
@@ -57,15 +59,16 @@ def _two_term(A, B, a, b, out, offset):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _scatter_coupled(data, slot, K_uw, K_ww, m):  # pragma: no cover - compiled
+def _scatter_coupled(data, slot, K_uw, K_ww):  # pragma: no cover - compiled
     """Add the state-dependent element blocks into the CSR ``data``: K_uw at
     (u, w) and its transpose at (w, u), K_ww at (w, w), of each element's
-    (m + nw)^2 block in ``slot`` (row-major, -1 on a fixed dof)."""
-    E, nu, nw = K_uw.shape
+    (n_u + n_w)^2 block in ``slot`` (row-major, u dofs first, -1 on a fixed
+    dof)."""
+    E, m, nw = K_uw.shape
     n = m + nw
     for e in range(E):
         base = e * n * n
-        for i in range(nu):
+        for i in range(m):
             for j in range(nw):
                 v = K_uw[e, i, j]
                 k = slot[base + i * n + m + j]
@@ -116,7 +119,7 @@ class FvKAssembler:
         self.iw = np.flatnonzero(is_w)
         GU = np.stack([basis.basis[i][0].grad for i in self.iu])  # (nu, 2, 2, E, Q)
         # each vector Lagrange function moves one component a: keep only its
-        # scalar gradient (nu, 2, E, Q), a quarter of GU, which is zero elsewhere
+        # scalar gradient (nu, 2, E, Q), half of GU (zero on the other half)
         comp = np.argmax(np.abs(GU).max(axis=(2, 3, 4)), axis=1)
         if np.abs(GU[np.arange(len(self.iu)), 1 - comp]).max() > 0:
             raise ValueError("FvKAssembler needs a vector Lagrange u: every u basis "
@@ -232,7 +235,7 @@ class FvKAssembler:
         (sqrt(dx) folded into both factors), a third of the flops of the Voigt
         form. The constant parts (K_uu, the bending block) are scattered once;
         each tangent adds K_uw, its transpose and K_ww to a copy of them by one
-        compiled pass (measured on the paper d-cone at mesh 6: 89 -> 49 ms).
+        compiled pass (measured on the paper d-cone at mesh 6: 89 -> 38 ms).
         """
         if len(extra_blocks) != self.n_extra:
             raise ValueError(f"{len(extra_blocks)} extra blocks for {self.n_extra} extra terms")
@@ -255,7 +258,7 @@ class FvKAssembler:
         _two_term(S[1][0], S[1][1], gx, gy, M, Q)
         K_uw = np.matmul(M, Gr.transpose(0, 2, 1))
         data = self._constant_data().copy()
-        _scatter_coupled(data, self.assembler.slots(0), K_uw, K_ww, len(self.iu))
+        _scatter_coupled(data, self.assembler.slots(0), K_uw, K_ww)
         return self.assembler.assemble([None, *extra_blocks], data=data)
 
     def _constant_data(self) -> np.ndarray:

@@ -82,14 +82,17 @@ def test_rim_penalty_is_unilateral():
     assert abs(down.reaction) < 1e-9
 
 
-@pytest.mark.parametrize("element", ["p3-morley", "p3-argyris"])
-def test_vectorised_assembly_equals_the_scikit_fem_forms(element):
+@pytest.mark.parametrize("element,edge", [("p3-morley", "free"), ("p3-argyris", "free"),
+                                          ("p3-morley", "clamped")])
+def test_vectorised_assembly_equals_the_scikit_fem_forms(element, edge):
+    # clamped: fixed w dofs and an immovable edge (fixed u dofs) through the
+    # compiled scatter's skipped slots
     from fem.plate import FvKPlate
 
     mesh = sheet_mesh("disk", R, 0.6, 0.15)
     model = PlateModel(young_2d=3.0, poisson=NU, bending=0.01, gaussian=-0.02,
-                       edge_bending="free", edge_inplane="free", pressure=0.7,
-                       element=element)
+                       edge_bending=edge, edge_inplane="free" if edge == "free" else "immovable",
+                       pressure=0.7, element=element)
     plate = FvKPlate(mesh, model)
     x = 0.05 * np.random.default_rng(0).standard_normal(plate.N)
     (es, eb), g, K = plate.reference_forms(x)

@@ -130,9 +130,14 @@ def test_block_assembly_equals_a_coo_sum(d):
     first = asm.assemble([blocks[0], None])
     both = asm.assemble([None, blocks[1]], data=first.data.copy())
     assert abs(both - A).max() <= 1e-14
-    with pytest.raises(ValueError, match=rf"data must be a float64 array of shape "
-                                         rf"\({asm.nnz},\), got float32 \({asm.nnz},\)"):
+    with pytest.raises(ValueError, match=rf"data must be a writeable contiguous float64 "
+                                         rf"array of shape \({asm.nnz},\), got float32 "
+                                         rf"\({asm.nnz},\)"):
         asm.assemble(blocks, data=np.zeros(asm.nnz, dtype=np.float32))
+    with pytest.raises(ValueError, match=rf"of shape \({asm.nnz},\), got float64 \(3,\)"):
+        asm.assemble(blocks, data=np.zeros(3))
+    with pytest.raises(ValueError, match="read-only"):
+        asm.slots(0)[0] = 0
 
 
 def test_bending_through_the_triangles_equals_the_hinge_kernel():
