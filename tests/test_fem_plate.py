@@ -83,7 +83,8 @@ def test_rim_penalty_is_unilateral():
 
 
 @pytest.mark.parametrize("element,edge", [("p3-morley", "free"), ("p3-argyris", "free"),
-                                          ("p3-morley", "clamped")])
+                                          ("p3-morley", "clamped"), ("p2-morley", "free"),
+                                          ("p4-argyris", "free")])
 def test_vectorised_assembly_equals_the_scikit_fem_forms(element, edge):
     # clamped: fixed w dofs and an immovable edge (fixed u dofs) through the
     # compiled scatter's skipped slots
