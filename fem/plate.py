@@ -198,6 +198,19 @@ class FvKPlate:
                                  model.kappa_g, model.pressure, mask,
                                  extra=() if self.rim is None else [self.rim.connectivity])
 
+    @property
+    def has_rotation_mode(self) -> bool:
+        r"""Whether the tangent has the in-plane rigid rotation as an exact zero mode.
+
+        The FvK energy is invariant under u -> u + theta (-y, x) (sym grad of it
+        vanishes; w is unchanged), so with a free in-plane edge on the full sheet
+        -- only the centre's u held, which removes the translations -- the
+        tangent is singular at every state (lowest eigenvalue ~ -5e-17 at the
+        paper d-cone's minimum). The mirror half (no normal displacement on
+        y = 0) and an immovable edge have no such mode.
+        """
+        return self.model.edge_inplane == "free" and not self.mesh.is_half
+
     def with_push(self, model: PlateModel) -> FvKPlate:
         """This plate under another push of the same kind (a load step).
 
@@ -471,6 +484,19 @@ class FvKPlate:
         return x[self.u_nodal].T
 
 
+# First shift of the Newton search (relative to the tangent's largest diagonal
+# entry) on a plate with the in-plane rotation's exact zero mode: there an
+# unshifted Cholesky fails or succeeds on round-off (~eps ||K||, 2e-16 of the
+# diagonal), and each failure costs a factorisation; 1e-14 is ~50x that and
+# ~1/100 of the d-cone's soft modes (7e-9 absolute, 3e-12 of the diagonal at
+# mesh 6). Measured on the full paper sheet: mesh 6, 30 -> 23 Newton steps and
+# 35 -> 26 factorisations, the default mesh 3, 84 -> 79 and 90 -> 83 (132.6 ->
+# 108.6 s), the small scene 42 -> 39 and 48 -> 44, each the same state; mesh 4
+# slides on to a lower state (-6.7e-5 relative, fold axis 9.2 against 6.9
+# degrees) in 61 instead of 29 steps.
+ROTATION_SHIFT = 1e-14
+
+
 def default_gtol(plate: FvKPlate, x: np.ndarray) -> float:
     """Newton's stopping force for the plate from state ``x``: 1e-10 of the loads
     or of the start's out-of-balance force. :func:`solve_plate` also keeps it
@@ -508,7 +534,8 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
         gtol, floor = default_gtol(plate, x), 1e3
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,
-                          max_chord=0, gtol_floor=floor)
+                          max_chord=0, gtol_floor=floor,
+                          first_shift=ROTATION_SHIFT if plate.has_rotation_mode else 0.0)
     x[plate.free] = res.x
     res.x = x
     res.plate = plate

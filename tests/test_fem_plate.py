@@ -247,3 +247,50 @@ def test_a_load_step_shares_the_plate_and_equals_a_fresh_one(push):
     with pytest.raises(ValueError, match=r"with_push changes the push's size only, "
                                          r"not \['bending'\]"):
         plate.with_push(replace(model, bending=0.02))
+
+
+def test_full_sheet_rotation_is_an_exact_zero_mode_and_the_search_starts_above_it(monkeypatch):
+    # u -> u + theta (-y, x) leaves the FvK energy unchanged (sym grad of it is
+    # zero, w is untouched), so K r = 0 at any state on a full sheet with a free
+    # in-plane edge; solve_plate then starts its shift search at ROTATION_SHIFT,
+    # not at the unshifted tangent that fails or succeeds on round-off. The
+    # mirror half and an immovable edge have no such mode.
+    import dcone.newton
+    from fem.plate import ROTATION_SHIFT, FvKPlate
+
+    mesh = sheet_mesh("disk", R, 0.6, 0.15)
+    model = PlateModel(young_2d=3.0, poisson=NU, bending=0.01, gaussian=-0.02,
+                       edge_bending="free", edge_inplane="free", pressure=0.7,
+                       element="p3-argyris")
+    plate = FvKPlate(mesh, model)
+    assert plate.has_rotation_mode
+    x = 0.05 * np.random.default_rng(1).standard_normal(plate.N)
+    # the field at the u dofs (point values of the Lagrange element at its
+    # dof locations), each dof's component read off its basis function
+    B = plate.basis
+    comp = np.full(plate.N, -1)
+    for i in range(B.Nbfun):
+        v = np.abs(np.asarray(B.basis[i][0])).max(axis=(1, 2))  # (2,): the u part
+        if v.max() > 0:
+            comp[B.element_dofs[i]] = int(np.argmax(v))
+    X, Y = B.doflocs
+    r = np.where(comp == 0, -Y, np.where(comp == 1, X, 0.0))
+    rf = r[plate.free]
+    assert np.linalg.norm(rf) > 0.99 * np.linalg.norm(r)  # only the centre's u is held
+    K = plate.hessian(x)
+    assert np.linalg.norm(K @ rf) <= 1e-12 * abs(K).max() * np.linalg.norm(rf)
+    immovable = FvKPlate(mesh, PlateModel(**{**model.__dict__, "edge_inplane": "immovable"}))
+    assert not immovable.has_rotation_mode
+
+    seen = {}
+    real = dcone.newton.newton_minimize
+
+    def spy(*args, **kwargs):
+        seen["first_shift"] = kwargs.get("first_shift")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(dcone.newton, "newton_minimize", spy)
+    solve_plate(mesh, model, plate=plate, maxiter=2)
+    assert seen["first_shift"] == ROTATION_SHIFT
+    solve_plate(mesh, immovable.model, plate=immovable, maxiter=2)
+    assert seen["first_shift"] == 0.0
