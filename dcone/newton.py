@@ -160,7 +160,15 @@ def newton_minimize(
     eig_tol : float
         An eigenvalue below ``-eig_tol`` counts as negative.
     max_escapes : int
-        Saddle escapes tried before giving up (status 6).
+        Saddle escapes tried in a row without progress before giving up
+        (status 6): a saddle found at an energy not below the previous one's by
+        the energy's resolution (``RESOLUTION`` |f|) counts, one found lower
+        resets the count. A slow slide through flat regions where the gradient
+        dips below gtol on a soft negative mode meets a new, lower saddle after
+        each escape (found on the full-sheet Argyris d-cone at mesh 3: five
+        escapes, each 3e-9 ... 7e-8 k a^2 lower than the last, then status 6
+        with the energy still falling); a saddle the descent returns to does
+        not get lower. ``maxiter`` bounds the whole.
     max_chord : int
         After each Newton step, up to this many chord steps that reuse its
         factorisation, each backtracked (step 1, 1/2, 1/4) to the Armijo
@@ -227,6 +235,8 @@ def newton_minimize(
     nfev = njev = nhev = nfact = nchord = nslide = 0
     p_prev = None
     escapes = 0
+    stalled = 0  # escapes since the last saddle found lower than the one before
+    f_saddle = None  # energy at the last saddle found
     mu_last = 0.0
     eigvals = None
     status = 1
@@ -282,7 +292,10 @@ def newton_minimize(
             if eigvals[0] >= -eig_tol:
                 status = 0
                 break
-            if escapes >= max_escapes:
+            lower = f_saddle is not None and f < f_saddle - RESOLUTION * abs(f)
+            stalled = 0 if lower else stalled + 1
+            f_saddle = f
+            if stalled > max_escapes:
                 status = 6
                 detail = f" (lowest eigenvalue {eigvals[0]:.3e} after {escapes} escapes)"
                 break

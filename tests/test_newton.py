@@ -86,6 +86,29 @@ def test_a_saddle_that_may_not_be_escaped_is_not_converged():
                            "(lowest eigenvalue -2.000e+00 after 0 escapes)")
 
 
+def test_a_chain_of_ever_lower_saddles_is_followed_past_max_escapes():
+    # f = 1 + sum_k (x_k^4 - eps_k x_k^2), all at the origin: seven saddle modes
+    # of distinct depth. An escape runs down the most negative (others, seeded
+    # by the eigenvector's round-off, may follow) and the descent stops at the
+    # next saddle, lower than the last: progress, which max_escapes does not
+    # count (the full-sheet Argyris d-cone's slide met five such saddles and
+    # stopped with status 6). A saddle returned to still counts (the tests
+    # above: max_escapes = 0 refuses the first).
+    eps = np.linspace(1.0, 0.4, 7)
+
+    def chain(x, order=1):
+        f = float(1.0 + np.sum(x**4 - eps * x**2))
+        g = 4 * x**3 - 2 * eps * x
+        if order < 2:
+            return f, g
+        return f, g, sp.diags(12 * x**2 - 2 * eps).tocsr()
+
+    res = newton_minimize(chain, np.zeros(7), gtol=1e-12, n_eig=2, max_escapes=1)
+    assert res.success and res.escapes >= 2, res.message
+    np.testing.assert_allclose(np.abs(res.x), np.sqrt(eps / 2), rtol=1e-10)
+    assert res.fun == pytest.approx(1.0 - np.sum(eps**2) / 4, rel=1e-14)
+
+
 def _shallow_saddle(eps):
     # f = 1 + x0^2 - eps x1^2 + x1^4: a saddle at 0 of depth eps^2 / 4 below
     # the minima at x1 = +-sqrt(eps / 2)
