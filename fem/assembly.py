@@ -142,13 +142,17 @@ class FvKAssembler:
         self.f_q = pressure * np.einsum("ieq,eq->ie", VW, dx)
         self.pressure = pressure
         # element-major copies for the tangent, sqrt(dx) folded in (state-free):
-        # G_a (E, nw, Q) the w gradients, Gr (E, nw, 2Q) both side by side, and
-        # S_ab (E, nu, Q) the u functions' membrane stresses
+        # G_a (E, nw, Q) the w gradients, Gr (E, nw, 2Q) both side by side (a
+        # copy, not views of Gr's halves: the compiled passes over strided views
+        # took 45-48 against 38 ms a tangent), and S_ab (E, nu, Q) the u
+        # functions' membrane stresses, S_10 the same array as S_01 (S_GU is
+        # symmetric exactly)
         sq = np.sqrt(dx)
         self._G = [np.ascontiguousarray(np.moveaxis(self.GW[:, a] * sq, 1, 0)) for a in range(2)]
         self._Gr = np.concatenate(self._G, axis=2)
-        self._S = [[np.ascontiguousarray(np.moveaxis(S_GU[:, a, b] * sq, 1, 0))
-                    for b in range(2)] for a in range(2)]
+        S01 = np.ascontiguousarray(np.moveaxis(S_GU[:, 0, 1] * sq, 1, 0))
+        self._S = [[np.ascontiguousarray(np.moveaxis(S_GU[:, a, a] * sq, 1, 0)) if a == b
+                    else S01 for b in range(2)] for a in range(2)]
         self._const = None  # CSR data of the state-free blocks (K_uu, bending)
         self.order = np.concatenate([self.iu, self.iw])
         self.N = basis.N

@@ -255,6 +255,8 @@ def test_full_sheet_rotation_is_an_exact_zero_mode_and_the_search_starts_above_i
     # in-plane edge; solve_plate then starts its shift search at ROTATION_SHIFT,
     # not at the unshifted tangent that fails or succeeds on round-off. The
     # mirror half and an immovable edge have no such mode.
+    from dataclasses import replace
+
     import dcone.newton
     from fem.plate import ROTATION_SHIFT, FvKPlate
 
@@ -279,7 +281,7 @@ def test_full_sheet_rotation_is_an_exact_zero_mode_and_the_search_starts_above_i
     assert np.linalg.norm(rf) > 0.99 * np.linalg.norm(r)  # only the centre's u is held
     K = plate.hessian(x)
     assert np.linalg.norm(K @ rf) <= 1e-12 * abs(K).max() * np.linalg.norm(rf)
-    immovable = FvKPlate(mesh, PlateModel(**{**model.__dict__, "edge_inplane": "immovable"}))
+    immovable = FvKPlate(mesh, replace(model, edge_inplane="immovable"))
     assert not immovable.has_rotation_mode
 
     seen = {}
