@@ -46,6 +46,64 @@ def _solve(side, R, h, eps, method, gtol, maxiter, seed=0):
     )
 
 
+def host_reference(repeats: int = 5) -> dict:
+    """This host's speed at the paper scene's two kernels, to read its times by.
+
+    The paper scene's wall time is ~45 % triangular solves (memory-bound) and
+    ~35 % Cholesky factorisations of its Hessian, and this 2-core host's speed at
+    both wanders by up to ~30 % between hours. So the benchmark times the same
+    two operations on one fixed matrix -- the paper lattice's Hessian at the
+    developable start (seed 0, the estimated rim strength), shifted by 1e-2 of
+    its largest diagonal entry (positive definite; the start's lowest mode is
+    ~-1.3e-3 of it) -- and a stream over an array of the factor's size.
+
+    Returns
+    -------
+    dict
+        ``cholesky_seconds`` and ``solve_seconds`` (the fastest of ``repeats``
+        factorisations and of 3 x ``repeats`` solves), their medians
+        (``cholesky_median_seconds``, ``solve_median_seconds``),
+        ``stream_gb_per_s`` (numpy sum over 58 MB, the fastest of ``repeats``),
+        ``dofs``, ``backend``.
+    """
+    import numpy as np
+
+    import lattice
+    from dcone.linalg import SymmetricSolver
+    from lattice.dcone import DconeEnergy, _estimate_C_p, developable_start, hinge_stiffness
+
+    lat = lattice.hexagon(60)
+    R, h, eps = 38.0, 0.102, 0.095
+    x = developable_start(lat, R, eps, -1.0, 0.12, 1.0, 1e-3, 0)
+    J = hinge_stiffness(h)
+    energy = DconeEnergy(lat, R, _estimate_C_p(J, eps, R, 1.0, 1.0), 1.0, J, 1.0, None, 0.1,
+                         x[lat.centre].copy(), None)
+    _, g, H = energy.objective(x)(x.reshape(-1)[energy.free], 2)
+    shift = 1e-2 * float(np.max(np.abs(H.diagonal())))
+    solver = SymmetricSolver("auto")
+    fac = solver.factorize(H, require_pd=True, shift=shift)  # the analysis, untimed
+    chol, solve = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fac = solver.factorize(H, require_pd=True, shift=shift)
+        chol.append(time.perf_counter() - t0)
+        for _ in range(3):
+            t0 = time.perf_counter()
+            fac.solve(g)
+            solve.append(time.perf_counter() - t0)
+    block = np.ones(58_000_000 // 8)
+    stream = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        block.sum()
+        stream.append(time.perf_counter() - t0)
+    return dict(cholesky_seconds=min(chol), solve_seconds=min(solve),
+                cholesky_median_seconds=float(np.median(chol)),
+                solve_median_seconds=float(np.median(solve)),
+                stream_gb_per_s=block.nbytes / min(stream) / 1e9, dofs=int(H.shape[0]),
+                backend=fac.backend)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results"))
@@ -68,10 +126,15 @@ def main():
     warmup = None
     if not args.no_warmup:
         warmup = _solve(6, 4.0, 0.1, 0.15, "newton", 1e-8, 500)["wall_seconds"]
+    # the host's speed before and after the timed runs (it drifts within minutes)
+    host = [host_reference()] if not args.quick else []
     runs = []
     if not args.quick:
         runs += [_solve(60, 38.0, 0.102, 0.095, "newton", 1e-8, 500, seed) for seed in args.seeds]
-    out = dict(runs=runs, mkl_threads=os.environ["MKL_NUM_THREADS"], warmup_seconds=warmup)
+    if not args.quick:
+        host.append(host_reference())
+    out = dict(runs=runs, mkl_threads=os.environ["MKL_NUM_THREADS"], warmup_seconds=warmup,
+               host_reference=host)
     small = (10, 6.0, 0.1, 0.15) if args.quick else (20, 13.0, 0.1, 0.15)
     if not args.no_cg:
         newton = _solve(*small, "newton", 1e-8, 500)
@@ -86,6 +149,9 @@ def main():
         print(f"R_p={r['side']:3d} seed {r['seed']} {r['method']:6s} {r['wall_seconds']:8.1f} s "
               f"{r['iterations']:7d} it |F|={r['force_norm_inf']:.1e} "
               f"converged={r['converged']} folds={r['lifted_regions']}")
+    for when, ref in zip(("before", "after"), host, strict=False):  # none with --quick
+        print(f"host {when}: Cholesky {ref['cholesky_seconds']:.3f} s, solve "
+              f"{1e3 * ref['solve_seconds']:.1f} ms, stream {ref['stream_gb_per_s']:.1f} GB/s")
     if not args.no_cg:
         print(f"Newton / CG speed-up on R_p={small[0]}: {out['speedup_newton_over_cg']:.1f}x")
 
