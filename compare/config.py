@@ -82,6 +82,8 @@ class Fem(_Strict):
     element: Literal["auto", "p3-morley", "p2-morley", "p3-argyris", "p4-argyris"] = Field(
         "auto", description="auto: p3-argyris with a free edge, else p3-morley")
     maxiter: int = Field(200, ge=1)
+    chord_steps: Literal["auto"] | int = Field(
+        "auto", description="chord steps per Newton step (int >= 0); auto: by the plate's size")
     symmetry: Literal["none", "mirror"] = "none"
     continuation: list[float] = Field(
         default_factory=list, description="coarser mesh sizes solved first, coarse to fine")
@@ -101,6 +103,13 @@ class Fem(_Strict):
         if any(not 0 < f < 1 for f in v) or any(not a < b for a, b in zip(v, v[1:], strict=False)):
             raise ValueError(f"fem.load_steps = {v!r} must be fractions of the push "
                              "increasing in (0, 1)")
+        return v
+
+    @field_validator("chord_steps", mode="before")
+    @classmethod
+    def _chord_steps(cls, v):
+        if v != "auto" and (isinstance(v, bool) or (isinstance(v, int) and v < 0)):
+            raise ValueError(f"fem.chord_steps = {v!r} must be 'auto' or an int >= 0")
         return v
 
     @field_validator("start_half_widths")

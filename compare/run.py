@@ -229,7 +229,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
                 x0 = new.relax_membrane(new.hold_push(x0), backend=scene.solver.backend)
             trial = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
                                 eig_check=R is not None, gtol=None,
-                                backend=scene.solver.backend, plate=new)
+                                backend=scene.solver.backend, plate=new,
+                                max_chord=None if fs.chord_steps == "auto" else fs.chord_steps)
             iterations += int(trial.nit)
             if len(x0s) > 1:
                 starts.append(dict(half_width=hw, iterations=int(trial.nit),

@@ -496,6 +496,21 @@ class FvKPlate:
 # degrees) in 61 instead of 29 steps.
 ROTATION_SHIFT = 1e-14
 
+# Chord steps per Newton step (``newton_minimize(max_chord=...)``) where the
+# d-cone's fold is free to slide in azimuth -- the full sheet with a free
+# in-plane edge (``has_rotation_mode``) -- on plates of at least CHORD_DOFS free
+# dofs; none elsewhere (``max_chord=None``). The slow slide to the fold's
+# equilibrium azimuth (50 of the 79 Newton steps at mesh 3) is the soft,
+# anharmonic valley where the lattice's chord steps pay, and a factorisation's
+# cost grows faster with the dofs than a solve's and a gradient's. Measured on
+# the paper d-cone (docs/benchmarks.md, "Session 12"), each pair to the same
+# state: full sheet mesh 3 (130k dofs) 95-105 -> 73-90 s, mesh 4 (79k) 49-55 ->
+# 39-46 s, mesh 5 (57k) 24-25 -> 20-21 s, but mesh 6 (43k, a short slide: 23
+# Newton steps) 10.5 -> 15-16 s; the mirror half at mesh 3 (fold held on the
+# symmetry line, no slide) 20.9 -> 28.5 s.
+CHORD_DOFS = 50_000
+CHORD_STEPS = 50
+
 
 def default_gtol(plate: FvKPlate, x: np.ndarray) -> float:
     """Newton's stopping force for the plate from state ``x``: 1e-10 of the loads
@@ -511,11 +526,15 @@ def default_gtol(plate: FvKPlate, x: np.ndarray) -> float:
 
 
 def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=100,
-                callback=None, eig_check=False, backend="auto", plate=None):
+                callback=None, eig_check=False, backend="auto", plate=None, max_chord=None):
     """Minimise the plate energy from ``x0`` (default: flat, centre at its deflection).
 
     ``plate`` reuses an :class:`FvKPlate` already built for ``mesh`` and ``model``
-    (its set-up, the precomputed basis data, is the costly part).
+    (its set-up, the precomputed basis data, is the costly part). ``max_chord``:
+    chord steps per Newton step (:func:`dcone.newton.newton_minimize`); None:
+    ``CHORD_STEPS`` on a plate with the in-plane rotation mode (the full sheet
+    with a free in-plane edge, where a d-cone's fold slides in azimuth) of at
+    least ``CHORD_DOFS`` free dofs, else none.
 
     Returns
     -------
@@ -532,9 +551,12 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     floor = 0.0
     if gtol is None:
         gtol, floor = default_gtol(plate, x), 1e3
+    if max_chord is None:
+        slides = plate.has_rotation_mode and len(plate.free) >= CHORD_DOFS
+        max_chord = CHORD_STEPS if slides else 0
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,
-                          max_chord=0, gtol_floor=floor,
+                          max_chord=int(max_chord), gtol_floor=floor,
                           first_shift=ROTATION_SHIFT if plate.has_rotation_mode else 0.0)
     x[plate.free] = res.x
     res.x = x

@@ -103,6 +103,10 @@ BAD = [
     (["--model", "fem", "--set", "fem.continuation=[40.0]"],
      "fem.continuation = [40.0] must be mesh sizes decreasing to fem.mesh_size = 3.0, each at "
      "most half of sheet.size"),
+    (["--model", "fem", "--set", "fem.chord_steps=-1"],
+     "fem.chord_steps = -1 must be 'auto' or an int >= 0"),
+    (["--model", "fem", "--set", "fem.chord_steps=true"],
+     "fem.chord_steps = True must be 'auto' or an int >= 0"),
     (["--set", "start.half_width=4.0"], "start.half_width = 4.0 must be 'auto' or in (0, pi)"),
     (["--model", "fem", "--set", "edge.bending=hinged"], "edge.bending = 'hinged': Input should"),
     (["--model", "shell"], "model = 'shell': Input should be 'lattice' or 'fem'"),

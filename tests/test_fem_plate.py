@@ -296,3 +296,35 @@ def test_full_sheet_rotation_is_an_exact_zero_mode_and_the_search_starts_above_i
     assert seen["first_shift"] == ROTATION_SHIFT
     solve_plate(mesh, immovable.model, plate=immovable, maxiter=2)
     assert seen["first_shift"] == 0.0
+
+
+def test_chord_steps_where_the_fold_slides_on_a_large_plate(monkeypatch):
+    # max_chord=None: CHORD_STEPS chord steps per Newton step on a plate with the
+    # in-plane rotation mode (a fold free in azimuth) of at least CHORD_DOFS free
+    # dofs; none on a smaller one or without the mode; an int is passed on
+    from dataclasses import replace
+
+    import dcone.newton
+    import fem.plate as fp
+
+    mesh = sheet_mesh("disk", R, 0.6, 0.3)
+    model = PlateModel(young_2d=3.0, poisson=NU, bending=0.01, gaussian=-0.02,
+                       edge_bending="free", edge_inplane="free", pressure=0.7,
+                       element="p3-argyris")
+    plate = fp.FvKPlate(mesh, model)
+    immovable = fp.FvKPlate(mesh, replace(model, edge_inplane="immovable"))
+    seen = []
+    real = dcone.newton.newton_minimize
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["max_chord"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(dcone.newton, "newton_minimize", spy)
+    assert plate.has_rotation_mode and len(plate.free) < fp.CHORD_DOFS
+    solve_plate(mesh, model, plate=plate, maxiter=2)
+    monkeypatch.setattr(fp, "CHORD_DOFS", min(len(plate.free), len(immovable.free)))
+    solve_plate(mesh, model, plate=plate, maxiter=2)
+    solve_plate(mesh, immovable.model, plate=immovable, maxiter=2)
+    solve_plate(mesh, model, plate=plate, maxiter=2, max_chord=7)
+    assert seen == [0, fp.CHORD_STEPS, 0, 7]
