@@ -221,7 +221,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
                    for hw in widths]
         else:
             x0s = [None]
-        best, iterations = None, 0
+        best, iterations, chords = None, 0, 0
         for hw, x0 in zip(widths, x0s, strict=True):
             if x0 is not None:
                 # a projected start carries membrane strain the in-plane field can
@@ -232,6 +232,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
                                 backend=scene.solver.backend, plate=new,
                                 max_chord=None if fs.chord_steps == "auto" else fs.chord_steps)
             iterations += int(trial.nit)
+            chords += int(trial.nchord)
             if len(x0s) > 1:
                 starts.append(dict(half_width=hw, iterations=int(trial.nit),
                                    converged=bool(trial.success),
@@ -243,6 +244,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         plate, res = new, best
         # the energy per level: its change is the coarse level's resolution error
         history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=iterations,
+                            chord_steps=chords, max_chord=int(res.max_chord),
                             seconds=time.perf_counter() - t0, converged=bool(res.success),
                             energy=float(res.energy["total"]) * full))
         if fs.load_steps:
@@ -326,7 +328,8 @@ def run_fem(scene: Scene, callback=None, mesh=None):
                         edge_inplane=scene.edge.inplane, pressure=scene.load.pressure,
                         F=scene.push.force, epsilon=eps, dofs=int(plate.N),
                         push_radius=mesh.push_radius, core_size=core_size(scene),
-                        seed=scene.seed, method="newton", gtol=None),
+                        seed=scene.seed, method="newton", gtol=None,
+                        chord_steps=int(res.max_chord)),
         counts=dict(vertices=len(ref), triangles=len(tri), dofs=int(plate.N)),
     )
     point_data = {}

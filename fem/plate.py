@@ -541,7 +541,8 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     OptimizeResult
         ``x`` (all dofs), ``plate`` (:class:`FvKPlate`), ``energy`` dict,
         ``centre_deflection``, ``reaction`` (:meth:`FvKPlate.push_reaction`),
-        plus the minimiser's fields.
+        ``max_chord`` (the chord steps per Newton step used), plus the
+        minimiser's fields (``nchord``: chord steps taken).
     """
     from dcone.newton import newton_minimize
 
@@ -561,6 +562,7 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     x[plate.free] = res.x
     res.x = x
     res.plate = plate
+    res.max_chord = int(max_chord)
     res.energy = plate.energy_terms(x)
     res.energy["total"] = float(sum(res.energy.values()))
     res.centre_deflection = float(x[plate.centre_w])

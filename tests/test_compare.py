@@ -69,6 +69,9 @@ def test_compare_writes_both_runs_and_the_report(small_comparison):
     fem = json.loads((out / "fem" / "result.json").read_text())
     # the level's energy is the full sheet's (the mirror half doubled), as reported
     assert fem["continuation"][-1]["energy"] == pytest.approx(fem["energy"]["total"], rel=1e-12)
+    # a mirror half has no azimuthal slide: plain Newton steps (fem.chord_steps = auto)
+    assert fem["parameters"]["chord_steps"] == fem["continuation"][-1]["max_chord"] == 0
+    assert fem["continuation"][-1]["chord_steps"] == 0
     assert set(cmp["fem_deficit_vs_hessian"]) == {"sector_band", "core", "rim_region",
                                                   "edge_region"}
 
