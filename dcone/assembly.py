@@ -19,50 +19,73 @@ def _scatter_add(data, slot, values):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _counting_order(keys, n_keys, within):  # pragma: no cover - compiled
-    """Stable counting sort: the order of ``within`` (indices) by ``keys[within]``."""
-    count = np.zeros(n_keys + 1, dtype=np.int64)
-    for k in within:
-        count[keys[k] + 1] += 1
-    fill = np.cumsum(count)
-    out = np.empty(within.shape[0], dtype=np.int64)
-    for k in within:
-        out[fill[keys[k]]] = k
-        fill[keys[k]] += 1
-    return out
+def _element_pattern(verts, eptr, n_vertices):  # pragma: no cover - compiled
+    """Unique (row, col) vertex pairs in CSR order, and each element pair's slot.
 
-
-@njit(cache=True)
-def _pair_pattern(rows, cols, n_vertices):  # pragma: no cover - compiled
-    """Unique (row, col) vertex pairs in CSR order, and each input pair's slot.
-
-    Two stable counting sorts (by column, then by row: a radix sort), then one
-    pass that merges duplicates: O(K + n) for K pairs, against a global sort of
-    K int64 keys (10M pairs of an 80k-dof Argyris plate: 0.85 s against
-    ``np.unique``'s 1.46 s; the whole pattern build 2.8 -> 1.4 s).
+    The elements' vertices are ``verts[eptr[g]:eptr[g + 1]]``; element g's
+    pairs (a, b) -- row its a-th vertex, column its b-th -- are numbered
+    ``sum_{h<g} n_h^2 + a n_g + b``. Row by row through the vertex-element
+    incidence: the row's columns are collected with a marker, sorted, and each
+    of its pairs looked up by column. O(K) for K pairs plus the rows' sorts,
+    with no K-long sort keys or materialised pairs (the 14.0M pairs of the
+    130k-dof Argyris paper sheet: 0.55 s against 1.55 s for two counting sorts
+    of the pairs; the whole pattern build 1.9-2.0 -> 0.8-0.9 s, the same
+    pattern and slots).
 
     Returns ``vptr`` (n_vertices + 1,), ``vcol`` (unique pairs,), ``vslot`` (K,).
     """
-    K = rows.shape[0]
-    order = _counting_order(rows, n_vertices,
-                            _counting_order(cols, n_vertices, np.arange(K)))
-    vslot = np.empty(K, dtype=np.int64)
-    vcol = np.empty(K, dtype=np.int64)
+    nel = eptr.shape[0] - 1
+    iptr = np.zeros(n_vertices + 1, dtype=np.int64)  # vertex -> incident (element, position)
+    for i in range(verts.shape[0]):
+        iptr[verts[i] + 1] += 1
+    for v in range(n_vertices):
+        iptr[v + 1] += iptr[v]
+    inc_g = np.empty(iptr[n_vertices], dtype=np.int64)
+    inc_a = np.empty(iptr[n_vertices], dtype=np.int64)
+    fill = iptr[:-1].copy()
+    pptr = np.zeros(nel + 1, dtype=np.int64)
+    for g in range(nel):
+        n = eptr[g + 1] - eptr[g]
+        pptr[g + 1] = pptr[g] + n * n
+        for i in range(eptr[g], eptr[g + 1]):
+            v = verts[i]
+            inc_g[fill[v]] = g
+            inc_a[fill[v]] = i - eptr[g]
+            fill[v] += 1
+    mark = np.full(n_vertices, -1, dtype=np.int64)
     vptr = np.zeros(n_vertices + 1, dtype=np.int64)
-    n = 0
-    last_r, last_c = -1, -1
-    for k in order:
-        r, c = rows[k], cols[k]
-        if r != last_r or c != last_c:
-            vcol[n] = c
-            n += 1
-            vptr[r + 1] = n
-            last_r, last_c = r, c
-        vslot[k] = n - 1
-    for r in range(n_vertices):  # rows without pairs end where the previous did
-        if vptr[r + 1] < vptr[r]:
-            vptr[r + 1] = vptr[r]
-    return vptr, vcol[:n].copy(), vslot
+    for r in range(n_vertices):  # the rows' lengths
+        m = 0
+        for t in range(iptr[r], iptr[r + 1]):
+            g = inc_g[t]
+            for i in range(eptr[g], eptr[g + 1]):
+                if mark[verts[i]] != r:
+                    mark[verts[i]] = r
+                    m += 1
+        vptr[r + 1] = vptr[r] + m
+    vcol = np.empty(vptr[n_vertices], dtype=np.int64)
+    vslot = np.empty(pptr[nel], dtype=np.int64)
+    pos = np.empty(n_vertices, dtype=np.int64)
+    mark[:] = -1
+    for r in range(n_vertices):
+        m = vptr[r]
+        for t in range(iptr[r], iptr[r + 1]):
+            g = inc_g[t]
+            for i in range(eptr[g], eptr[g + 1]):
+                if mark[verts[i]] != r:
+                    mark[verts[i]] = r
+                    vcol[m] = verts[i]
+                    m += 1
+        vcol[vptr[r]:vptr[r + 1]].sort()
+        for k in range(vptr[r], vptr[r + 1]):
+            pos[vcol[k]] = k
+        for t in range(iptr[r], iptr[r + 1]):
+            g = inc_g[t]
+            n = eptr[g + 1] - eptr[g]
+            base = pptr[g] + inc_a[t] * n
+            for b in range(n):
+                vslot[base + b] = pos[verts[eptr[g] + b]]
+    return vptr, vcol, vslot
 
 
 @njit(cache=True)
@@ -160,14 +183,13 @@ class BlockAssembler:
         self.free = free
         index = -np.ones(nd, dtype=np.int64)
         index[free] = np.arange(self.n)
-        # the vertex-pair pattern from the B_t n_t^2 vertex pairs (d^2 = 9 times
-        # fewer than the dof pairs), by a compiled counting sort
+        # the vertex-pair pattern of the B_t n_t^2 vertex pairs (d^2 = 9 times
+        # fewer than the dof pairs), row by row through the elements
         conns = [np.asarray(c, dtype=np.int64).reshape(len(c), -1) for c in connectivity]
-        prow = np.concatenate([np.broadcast_to(c[:, :, None], (*c.shape, c.shape[1])).ravel()
-                               for c in conns])
-        pcol = np.concatenate([np.broadcast_to(c[:, None, :], (*c.shape, c.shape[1])).ravel()
-                               for c in conns])
-        vptr, vcol, vslot = _pair_pattern(prow, pcol, n_vertices)
+        verts = np.concatenate([c.ravel() for c in conns])
+        eptr = np.concatenate([[0], np.cumsum(np.concatenate(
+            [np.full(len(c), c.shape[1], dtype=np.int64) for c in conns]))])
+        vptr, vcol, vslot = _element_pattern(verts, eptr, n_vertices)
         if d * d * int(vptr[-1]) >= 2**31:  # int32 CSR and slots, as PARDISO takes them
             raise ValueError(f"a sparsity pattern of {d * d * int(vptr[-1])} entries "
                              f"exceeds the int32 indices (2^31)")
