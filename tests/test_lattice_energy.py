@@ -102,8 +102,9 @@ def test_rim_kernel_equals_the_array_formula():
 
 @pytest.mark.parametrize("d", [1, 3])
 def test_block_assembly_equals_a_coo_sum(d):
-    # the compiled pattern (counting sorts) and the scatter against scipy's own
-    # duplicate summation, with two terms, repeated vertices across elements,
+    # the compiled pattern (row by row) and the scatter against scipy's own
+    # duplicate summation, with two terms, repeated vertices across elements
+    # and within one (random rows of integers),
     # an isolated vertex and fixed dofs
     import scipy.sparse as sp
 
