@@ -83,7 +83,9 @@ class Fem(_Strict):
         "auto", description="auto: p3-argyris with a free edge, else p3-morley")
     maxiter: int = Field(200, ge=1)
     chord_steps: Literal["auto"] | int = Field(
-        "auto", description="chord steps per Newton step (int >= 0); auto: by the plate's size")
+        "auto", description="chord steps per Newton step (int >= 0); auto: 50 on a full "
+                            "sheet with a free in-plane edge of >= fem.plate.CHORD_DOFS free "
+                            "dofs, else 0")
     symmetry: Literal["none", "mirror"] = "none"
     continuation: list[float] = Field(
         default_factory=list, description="coarser mesh sizes solved first, coarse to fine")
@@ -108,7 +110,10 @@ class Fem(_Strict):
     @field_validator("chord_steps", mode="before")
     @classmethod
     def _chord_steps(cls, v):
-        if v != "auto" and (isinstance(v, bool) or (isinstance(v, int) and v < 0)):
+        # before pydantic's coercion, which would take True, -1.0 or "-3" as ints
+        if v == "auto":
+            return v
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise ValueError(f"fem.chord_steps = {v!r} must be 'auto' or an int >= 0")
         return v
 

@@ -185,7 +185,9 @@ class BlockAssembler:
         index[free] = np.arange(self.n)
         # the vertex-pair pattern of the B_t n_t^2 vertex pairs (d^2 = 9 times
         # fewer than the dof pairs), row by row through the elements
-        conns = [np.asarray(c, dtype=np.int64).reshape(len(c), -1) for c in connectivity]
+        conns = [np.asarray(c, dtype=np.int64) for c in connectivity]
+        # (B, n) as given (also B = 0); a flat array is one vertex per element
+        conns = [c if c.ndim == 2 else c.reshape(len(c), -1) for c in conns]
         verts = np.concatenate([c.ravel() for c in conns])
         eptr = np.concatenate([[0], np.cumsum(np.concatenate(
             [np.full(len(c), c.shape[1], dtype=np.int64) for c in conns]))])

@@ -503,11 +503,11 @@ ROTATION_SHIFT = 1e-14
 # equilibrium azimuth (50 of the 79 Newton steps at mesh 3) is the soft,
 # anharmonic valley where the lattice's chord steps pay, and a factorisation's
 # cost grows faster with the dofs than a solve's and a gradient's. Measured on
-# the paper d-cone (docs/benchmarks.md, "Session 12"), each pair to the same
-# state: full sheet mesh 3 (130k dofs) 95-105 -> 73-90 s, mesh 4 (79k) 49-55 ->
-# 39-46 s, mesh 5 (57k) 24-25 -> 20-21 s, but mesh 6 (43k, a short slide: 23
-# Newton steps) 10.5 -> 15-16 s; the mirror half at mesh 3 (fold held on the
-# symmetry line, no slide) 20.9 -> 28.5 s.
+# the paper d-cone (docs/benchmarks.md, "Session 12: chord steps where the fold
+# slides"), each pair to the same state: full sheet mesh 3 (130k dofs) 95-105 ->
+# 73-90 s, mesh 4 (79k) 49-55 -> 39-46 s, mesh 5 (57k) 24-25 -> 20-21 s, but
+# mesh 6 (43k, a short slide: 23 Newton steps) 10.5 -> 15-16 s; the mirror half
+# at mesh 3 (fold held on the symmetry line, no slide) 20.9 -> 28.5 s.
 CHORD_DOFS = 50_000
 CHORD_STEPS = 50
 

@@ -139,6 +139,11 @@ def test_block_assembly_equals_a_coo_sum(d):
         asm.assemble(blocks, data=np.zeros(3))
     with pytest.raises(ValueError, match="read-only"):
         asm.slots(0)[0] = 0
+    # a term without elements (e.g. no rim contact) adds nothing
+    empty = np.zeros((0, 3), dtype=np.int64)
+    with_empty = BlockAssembler([*conns, empty], nv, d, free)
+    B = with_empty.assemble([*blocks, np.zeros((0, 3 * d, 3 * d))])
+    assert B.nnz == A.nnz and abs(B - A).max() == 0
 
 
 def test_bending_through_the_triangles_equals_the_hinge_kernel():
