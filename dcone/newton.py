@@ -2,7 +2,10 @@
 saddle escape, shared by the lattice and the FEM models.
 
 The objective is a callable ``fun(x, order)`` returning ``(f, g)`` for
-``order=1`` and ``(f, g, H)`` for ``order=2`` (H sparse symmetric). Each step
+``order=1`` and ``(f, g, H)`` for ``order=2`` (H sparse symmetric); for
+``order=0`` it may return f alone (where the energy costs less without its
+gradient: the line search's later trials and the saddle escape ask for it) or
+``(f, g)``. Each step
 solves ``(H + mu I) p = -g`` with the smallest shift ``mu`` (from 0 upwards)
 that makes the matrix positive definite -- detected from the inertia of the
 factorisation -- then backtracks along ``p`` (Armijo), with every component of
@@ -49,6 +52,14 @@ MAX_SLIDE = 64.0  # and extended at most this many times
 
 def _finite(val, grad) -> bool:
     return bool(np.isfinite(val) and np.all(np.isfinite(grad)))
+
+
+def _evaluate(fun, x, order):
+    """``fun(x, order)`` as ``(f, g)``; g is None where ``order=0`` gave f alone."""
+    r = fun(x, order)
+    if isinstance(r, tuple):
+        return r[0], r[1]
+    return r, None
 
 
 def _extend(fun, x, p, f1, g1, big, max_step):
@@ -308,7 +319,7 @@ def newton_minimize(
             resolved = RESOLUTION * abs(f)
             while t * np.max(np.abs(v)) > 1e-8:
                 for sgn in (1.0, -1.0):
-                    ft = fun(x + sgn * t * v, 1)[0]
+                    ft = _evaluate(fun, x + sgn * t * v, 0)[0]
                     nfev += 1
                     if np.isfinite(ft) and ft < f - max(0.25 * abs(eigvals[0]) * t * t, resolved):
                         x = x + sgn * t * v
@@ -365,9 +376,21 @@ def newton_minimize(
                 xt = x + alpha * p
                 if np.array_equal(xt, x):
                     break  # a step below round-off is no descent
-                ft, gt = fun(xt, 1)
+                # from the third trial on the energy alone where the objective
+                # can skip its gradient (a long backtracking: a thin FEM sheet's
+                # near-singular steps took ~20 trials each); the gradient is then
+                # evaluated at the accepted point only
+                ft, gt = _evaluate(fun, xt, 0 if alpha <= 0.25 else 1)
                 nfev += 1
-                njev += 1
+                njev += gt is not None
+                if gt is None and np.isfinite(ft) and \
+                        ft <= f + 1e-4 * alpha * slope + 1e-13 * (abs(f) + 1.0):
+                    ft, gt = fun(xt, 1)  # accepted on its energy: its gradient
+                    nfev += 1
+                    njev += 1
+                if gt is None:
+                    alpha *= 0.5
+                    continue
                 if _finite(ft, gt):
                     slack = 1e-13 * (abs(f) + 1.0)
                     if ft <= f + 1e-4 * alpha * slope + slack:

@@ -406,13 +406,16 @@ class FvKPlate:
         return e, g, K
 
     def objective(self, base: np.ndarray):
-        """``fun(y, order)`` on the free dofs for :func:`dcone.newton.newton_minimize`."""
+        """``fun(y, order)`` on the free dofs for :func:`dcone.newton.newton_minimize`
+        (``order=0``: the energy alone)."""
         free = self.free
 
         def fun(y, order=1):
             x = base.copy()
             x[free] = y
             e = sum(self.energy_terms(x).values())
+            if order == 0:
+                return e  # the energy alone: ~60 % of energy + gradient
             g = self.gradient(x)[free]
             if order < 2:
                 return e, g

@@ -63,6 +63,39 @@ def test_line_search_that_cannot_descend():
     assert res.message == "line search cannot descend at iteration 0"
 
 
+def test_a_long_backtracking_asks_for_the_energy_alone():
+    # f = sum sqrt(1 + x^2) from x = 6: the Newton step -x (1 + x^2) overshoots
+    # ~37x, so the first steps backtrack several halvings. An objective that gives
+    # the energy alone for order=0 is asked for it from the third trial on, and
+    # for its gradient only where a trial is accepted: the same iterates
+    # exactly, fewer gradients
+    calls = {0: 0, 1: 0, 2: 0}
+
+    def fun(x, order=1, energy_alone=True):
+        calls[order] += 1
+        f = float(np.sum(np.sqrt(1.0 + x * x)))
+        if order == 0 and energy_alone:
+            return f
+        g = x / np.sqrt(1.0 + x * x)
+        if order < 2:
+            return f, g
+        return f, g, sp.diags((1.0 + x * x) ** -1.5).tocsr()
+
+    x0 = np.array([6.0, -5.0, 4.0])
+    plain = newton_minimize(lambda x, order=1: fun(x, order, False), x0, gtol=1e-12,
+                            max_chord=0)
+    plain_calls = dict(calls)
+    calls.update({0: 0, 1: 0, 2: 0})
+    alone = newton_minimize(fun, x0, gtol=1e-12, max_chord=0)
+    assert plain.success and alone.success
+    np.testing.assert_array_equal(alone.x, plain.x)
+    assert alone.nit == plain.nit and alone.fun == plain.fun
+    assert calls[0] > 0 and plain_calls[0] == calls[0]  # the same trials asked ...
+    # ... with gradients at every trial (plain) or at the accepted points only
+    assert calls[1] < plain_calls[1] + plain_calls[0]
+    assert alone.njev < plain.njev
+
+
 def saddle(x, order=1):
     # f = x0^2 - x1^2 + x1^4: a saddle at the origin, minima at x1 = +-1/sqrt 2
     f = float(x[0] ** 2 - x[1] ** 2 + x[1] ** 4)
