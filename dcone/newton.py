@@ -169,7 +169,9 @@ def newton_minimize(
         At convergence compute the ``n_eig`` lowest Hessian eigenvalues and
         escape saddles.
     eig_tol : float
-        An eigenvalue below ``-eig_tol`` counts as negative.
+        An eigenvalue below ``-eig_tol`` counts as negative. Also the check's
+        first shift (not below 1e-14 of the largest diagonal entry): H +
+        eig_tol I positive definite is the test.
     max_escapes : int
         Saddle escapes tried in a row without progress before giving up
         (status 6): a saddle found at an energy not below the previous one's by
@@ -294,8 +296,16 @@ def newton_minimize(
                 status = 0
                 break
             fac = None  # the check factorises in the workspace, replacing it
+            # its first shift eig_tol: H + eig_tol I positive definite is the
+            # test (no eigenvalue below -eig_tol), and a shift below the soft
+            # modes keeps their shift-invert images apart (a thin FEM sheet's
+            # three modes at 1.17-1.19e-10: 893 solves at 1e-8, 99 at 1e-10);
+            # not below 1e-14 of the diagonal, where a zero mode's Cholesky
+            # fails on round-off
+            check_shift = max(eig_tol, 1e-14 * float(np.max(np.abs(H.diagonal())))) or 1e-8
             try:
-                eigvals, eigvecs = lowest_eigenvalues(H, n_eig, solver=solver)
+                eigvals, eigvecs = lowest_eigenvalues(H, n_eig, shift=check_shift,
+                                                      solver=solver)
             except (SingularFactorization, np.linalg.LinAlgError, RuntimeError) as exc:
                 status, detail = 4, f" in the eigenvalue check: {exc}"
                 break

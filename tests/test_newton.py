@@ -96,6 +96,27 @@ def test_a_long_backtracking_asks_for_the_energy_alone():
     assert alone.njev < plain.njev
 
 
+def test_the_minimum_check_starts_at_eig_tol(monkeypatch):
+    # H + eig_tol I positive definite is the test of a minimum, and a first
+    # shift below the soft modes keeps their images apart (not below 1e-14 of
+    # the diagonal: round-off)
+    import dcone.newton
+
+    seen = []
+    real = dcone.newton.lowest_eigenvalues
+
+    def spy(H, k, **kwargs):
+        seen.append(kwargs["shift"])
+        return real(H, k, **kwargs)
+
+    monkeypatch.setattr(dcone.newton, "lowest_eigenvalues", spy)
+    for eig_tol, expect in ((1e-10, 1e-10), (1e-20, 1e-14)):
+        # quartic's Hessian at its minimum (1, 1, 1): the identity (diagonal 1)
+        res = newton_minimize(quartic, np.full(3, 4.0), gtol=1e-12, eig_tol=eig_tol)
+        assert res.success and res.lowest_eigenvalues[0] > 0
+        assert seen[-1] == pytest.approx(expect, rel=1e-6, abs=0.0)
+
+
 def saddle(x, order=1):
     # f = x0^2 - x1^2 + x1^4: a saddle at the origin, minima at x1 = +-1/sqrt 2
     f = float(x[0] ** 2 - x[1] ** 2 + x[1] ** 4)
