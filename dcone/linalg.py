@@ -341,7 +341,10 @@ def lowest_eigenvalues(
     A : (n, n) sparse symmetric matrix
     k : int
     shift : float
-        First shift ``s`` (units of A).
+        First shift ``s`` (units of A). The Newton minimiser's check passes its
+        ``eig_tol`` (1e-10), below the thin sheets' soft modes: at 1e-8 three
+        modes at 1.17-1.19e-10 had images within 2e-4 of each other and took
+        893 solves instead of 99.
     backend : str
         Factorisation backend (:class:`SymmetricSolver`).
     tol : float
