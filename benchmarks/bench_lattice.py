@@ -25,6 +25,9 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
+PAPER = (60, 38.0, 0.102, 0.095)  # Wang & Witten's scene: R_p, R, h, epsilon
+
+
 def _solve(side, R, h, eps, method, gtol, maxiter, seed=0):
     import lattice
     from compare.shape import lifted_regions
@@ -72,12 +75,12 @@ def host_reference(repeats: int = 5) -> dict:
     from dcone.linalg import SymmetricSolver
     from lattice.dcone import DconeEnergy, _estimate_C_p, developable_start, hinge_stiffness
 
-    lat = lattice.hexagon(60)
-    R, h, eps = 38.0, 0.102, 0.095
-    x = developable_start(lat, R, eps, -1.0, 0.12, 1.0, 1e-3, 0)
+    side, R, h, eps = PAPER
+    lat = lattice.hexagon(side)
+    x = developable_start(lat, R, eps)  # its defaults are solve_dcone's (seed 0)
     J = hinge_stiffness(h)
-    energy = DconeEnergy(lat, R, _estimate_C_p(J, eps, R, 1.0, 1.0), 1.0, J, 1.0, None, 0.1,
-                         x[lat.centre].copy(), None)
+    energy = DconeEnergy(lat, R=R, C_p=_estimate_C_p(J, eps, R, 1.0, 1.0), J=J,
+                         centre_position=x[lat.centre].copy())
     _, g, H = energy.objective(x)(x.reshape(-1)[energy.free], 2)
     shift = 1e-2 * float(np.max(np.abs(H.diagonal())))
     solver = SymmetricSolver("auto")
@@ -130,7 +133,7 @@ def main():
     host = [host_reference()] if not args.quick else []
     runs = []
     if not args.quick:
-        runs += [_solve(60, 38.0, 0.102, 0.095, "newton", 1e-8, 500, seed) for seed in args.seeds]
+        runs += [_solve(*PAPER, "newton", 1e-8, 500, seed) for seed in args.seeds]
     if not args.quick:
         host.append(host_reference())
     out = dict(runs=runs, mkl_threads=os.environ["MKL_NUM_THREADS"], warmup_seconds=warmup,

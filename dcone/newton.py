@@ -288,6 +288,7 @@ def newton_minimize(
             status, detail = 2, f" at iteration {it}"
             break
         gnorm = float(np.max(np.abs(g))) if n else 0.0
+        diag_max = float(np.max(np.abs(H.diagonal()), initial=0.0))  # shifts are relative to it
         if it == 0 and gtol_floor > 0 and n:
             floor = float(np.max(abs(H) @ np.abs(x))) * np.finfo(float).eps
             gtol = max(gtol, gtol_floor * floor)
@@ -302,7 +303,7 @@ def newton_minimize(
             # three modes at 1.17-1.19e-10: 893 solves at 1e-8, 99 at 1e-10);
             # not below 1e-14 of the diagonal, where a zero mode's Cholesky
             # fails on round-off
-            check_shift = max(eig_tol, 1e-14 * float(np.max(np.abs(H.diagonal())))) or 1e-8
+            check_shift = max(eig_tol, 1e-14 * diag_max) or 1e-8
             try:
                 eigvals, eigvecs = lowest_eigenvalues(H, n_eig, shift=check_shift,
                                                       solver=solver)
@@ -348,7 +349,7 @@ def newton_minimize(
             eigvals = None
             continue
         # shifted factorisation: smallest mu making H + mu I positive definite
-        diag_scale = max(float(np.max(np.abs(H.diagonal()))), 1e-300)
+        diag_scale = max(diag_max, 1e-300)
         mu_min = 1e-12 * diag_scale
         fresh = mu_last < mu_min  # no shift needed before (or the first step)
         mu = first_shift * diag_scale if fresh else mu_last / 4
@@ -376,6 +377,7 @@ def newton_minimize(
             break
         # line search on the capped step; raise the shift if it cannot descend
         accepted = False
+        slack = 1e-13 * (abs(f) + 1.0)  # round-off in the energy's comparison
         while True:
             big = np.max(np.abs(p))
             if big > max_step:
@@ -390,20 +392,18 @@ def newton_minimize(
                 # can skip its gradient (a long backtracking: a thin FEM sheet's
                 # near-singular steps took ~20 trials each); the gradient is then
                 # evaluated at the accepted point only
+                armijo = f + 1e-4 * alpha * slope + slack
                 ft, gt = _evaluate(fun, xt, 0 if alpha <= 0.25 else 1)
                 nfev += 1
-                njev += gt is not None
-                if gt is None and np.isfinite(ft) and \
-                        ft <= f + 1e-4 * alpha * slope + 1e-13 * (abs(f) + 1.0):
-                    ft, gt = fun(xt, 1)  # accepted on its energy: its gradient
+                if gt is None:  # the energy alone: a gradient only where it is accepted
+                    if not (np.isfinite(ft) and ft <= armijo):
+                        alpha *= 0.5
+                        continue
+                    ft, gt = fun(xt, 1)
                     nfev += 1
-                    njev += 1
-                if gt is None:
-                    alpha *= 0.5
-                    continue
+                njev += 1
                 if _finite(ft, gt):
-                    slack = 1e-13 * (abs(f) + 1.0)
-                    if ft <= f + 1e-4 * alpha * slope + slack:
+                    if ft <= armijo:
                         accepted = True
                         break
                     # near a minimum f is at round-off: accept a gradient decrease.

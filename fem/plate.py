@@ -558,14 +558,15 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     if max_chord is None:
         slides = plate.has_rotation_mode and len(plate.free) >= CHORD_DOFS
         max_chord = CHORD_STEPS if slides else 0
+    max_chord = int(max_chord)
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,
-                          max_chord=int(max_chord), gtol_floor=floor,
+                          max_chord=max_chord, gtol_floor=floor,
                           first_shift=ROTATION_SHIFT if plate.has_rotation_mode else 0.0)
     x[plate.free] = res.x
     res.x = x
     res.plate = plate
-    res.max_chord = int(max_chord)
+    res.max_chord = max_chord
     res.energy = plate.energy_terms(x)
     res.energy["total"] = float(sum(res.energy.values()))
     res.centre_deflection = float(x[plate.centre_w])
