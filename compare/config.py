@@ -156,6 +156,10 @@ class Solver(_Strict):
     maxiter: int = Field(500, ge=1)
     max_step: float = Field(0.3, gt=0, description="Newton step cap per coordinate (a)")
     backend: Literal["auto", "pardiso", "cholmod", "splu"] = "auto"
+    factor_precision: Literal["single", "double"] = Field(
+        "single", description="precision of the Newton steps' factorisations (pardiso): "
+        "single = float32 with a double-precision residual check, falling back to double; "
+        "the minimum check is double either way")
 
 
 class Start(_Strict):

@@ -49,6 +49,7 @@ def run_lattice(scene: Scene, callback=None):
         width=scene.start.width,
         noise=scene.start.noise,
         backend=scene.solver.backend,
+        factor_precision=scene.solver.factor_precision,
         callback=callback,
     )
     x = sol.positions
@@ -85,7 +86,8 @@ def run_lattice(scene: Scene, callback=None):
         parameters=dict(
             k=sol.k, J=sol.J, h=sol.h, C_p=sol.C_p, xi=sol.xi, R=R, R_p=lat.side, a=sol.a,
             method=sol.method, seed=scene.seed, gtol=scene.solver.gtol,
-            backend=sol.backend, F=scene.push.force, epsilon=scene.push.deflection,
+            backend=sol.backend, factor_precision=scene.solver.factor_precision,
+            F=scene.push.force, epsilon=scene.push.deflection,
             young_2d=moduli["young_2d"], poisson=moduli["poisson"],
             bending_modulus=moduli["bending"], gaussian_modulus=moduli["gaussian"],
         ),
@@ -230,7 +232,8 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
             trial = solve_plate(lmesh, model, x0=x0, maxiter=fs.maxiter, callback=callback,
                                 eig_check=R is not None, gtol=None,
                                 backend=scene.solver.backend, plate=new,
-                                max_chord=None if fs.chord_steps == "auto" else fs.chord_steps)
+                                max_chord=None if fs.chord_steps == "auto" else fs.chord_steps,
+                                factor_precision=scene.solver.factor_precision)
             iterations += int(trial.nit)
             chords += int(trial.nchord)
             if len(x0s) > 1:
@@ -245,6 +248,7 @@ def solve_fem(scene: Scene, callback=None, mesh=None):
         # the energy per level: its change is the coarse level's resolution error
         history.append(dict(mesh_size=level, dofs=int(plate.N), iterations=iterations,
                             chord_steps=chords, max_chord=int(res.max_chord),
+                            factor_precision=res.factor_precision,
                             seconds=time.perf_counter() - t0, converged=bool(res.success),
                             energy=float(res.energy["total"]) * full))
         if fs.load_steps:
@@ -329,7 +333,8 @@ def run_fem(scene: Scene, callback=None, mesh=None):
                         F=scene.push.force, epsilon=eps, dofs=int(plate.N),
                         push_radius=mesh.push_radius, core_size=core_size(scene),
                         seed=scene.seed, method="newton", gtol=None,
-                        chord_steps=int(res.max_chord)),
+                        chord_steps=int(res.max_chord),
+                        factor_precision=scene.solver.factor_precision),
         counts=dict(vertices=len(ref), triangles=len(tri), dofs=int(plate.N)),
     )
     point_data = {}

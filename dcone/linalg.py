@@ -17,6 +17,17 @@ Backends, fastest first:
 Measured on the R_p = 60 lattice Hessian (32,940 unknowns, 1.27M non-zeros) on
 one core of the 2-core development machine: pardiso 0.12 s (Cholesky) or 0.19 s
 (LDL^T), a solve 0.012 s; cholmod 2.5 s.
+
+PARDISO can also factorise in single precision (``precision="single"``: the
+matrix rounded to float32, the factor and the triangular solves in float32,
+right-hand sides and solutions converted): half the factor's memory traffic,
+which is what bounds a solve. The paper lattice's Hessian (its factor 58 MB in
+double, 29 MB in single): Cholesky 0.17 -> 0.10 s, a solve 9.8 -> 6.1 ms. The
+solution's relative error is ~6e-8 cond(A) (1.7e-6 at a shift of 1e-2 of the
+diagonal, 0.11 at 1e-8 near the d-cone's minimum), so a caller that needs
+more refines it against the double-precision matrix (the Newton minimiser
+does, :func:`dcone.newton._refined_step`); the inertia a Cholesky reports is
+that of the rounded matrix.
 """
 
 from __future__ import annotations
@@ -63,13 +74,16 @@ class Factorization:
     backend : str
     n_positive, n_negative : int or None
         Inertia, when the backend knows it.
+    precision : {"double", "single"}
+        The factor's floating-point precision (solutions are float64 either way).
     """
 
-    def __init__(self, backend, solve, n_positive=None, n_negative=None):
+    def __init__(self, backend, solve, n_positive=None, n_negative=None, precision="double"):
         self.backend = backend
         self._solve = solve
         self.n_positive = n_positive
         self.n_negative = n_negative
+        self.precision = precision
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         x = self._solve(np.ascontiguousarray(b, dtype=float))
@@ -97,7 +111,7 @@ def _point_pypardiso_at_mkl() -> None:
         os.environ["PYPARDISO_MKL_RT"] = found[0]
 
 
-def _pardiso_solver():
+def _pardiso_solver(single: bool = False):
     """A fresh PyPardisoSolver without pypardiso's recursive library search."""
     _point_pypardiso_at_mkl()  # before the import: pypardiso makes a solver there
     from pypardiso import PyPardisoSolver
@@ -116,11 +130,15 @@ def _pardiso_solver():
     iparm[9] = 8  # iparm(10): pivot perturbation 1e-8
     iparm[20] = 1  # iparm(21): Bunch-Kaufman pivoting
     iparm[34] = 1  # iparm(35): zero-based indices, as scipy's (see _pardiso_call)
+    iparm[27] = int(single)  # iparm(28): single precision (float32 arrays)
     return solver
 
 
 def _pardiso_call(solver, phase: int, A: sp.csr_matrix, b: np.ndarray) -> np.ndarray:
     """One PARDISO phase on the upper-triangle CSR ``A`` (int32, zero-based).
+
+    ``A.data`` and ``b`` are float32 for a single-precision workspace
+    (iparm(28) = 1), float64 otherwise.
 
     Calls MKL through pypardiso's loaded library directly: its own wrapper
     copies both index arrays to one-based int32 on every call (~1 ms of a 12 ms
@@ -131,21 +149,26 @@ def _pardiso_call(solver, phase: int, A: sp.csr_matrix, b: np.ndarray) -> np.nda
     from pypardiso.pardiso_wrapper import PyPardisoError
 
     i32 = ctypes.POINTER(ctypes.c_int32)
-    f64 = ctypes.POINTER(ctypes.c_double)
+    real = ctypes.POINTER(ctypes.c_float if solver.iparm[27] else ctypes.c_double)
     x = np.zeros_like(b)
     err = ctypes.c_int32(0)
     solver._mkl_pardiso(
         solver.pt.ctypes.data_as(ctypes.POINTER(solver._pt_type[0])),
         ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(1)),
         ctypes.byref(ctypes.c_int32(solver.mtype)), ctypes.byref(ctypes.c_int32(phase)),
-        ctypes.byref(ctypes.c_int32(A.shape[0])), A.data.ctypes.data_as(f64),
+        ctypes.byref(ctypes.c_int32(A.shape[0])), A.data.ctypes.data_as(real),
         A.indptr.ctypes.data_as(i32), A.indices.ctypes.data_as(i32),
         solver.perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(b.shape[1])),
         solver.iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(solver.msglvl)),
-        b.ctypes.data_as(f64), x.ctypes.data_as(f64), ctypes.byref(err))
+        b.ctypes.data_as(real), x.ctypes.data_as(real), ctypes.byref(err))
     if err.value != 0:
         raise PyPardisoError(err.value)
     return x
+
+
+def _check_precision(precision) -> None:
+    if precision not in ("double", "single"):
+        raise ValueError(f"precision = {precision!r} must be 'double' or 'single'")
 
 
 class SymmetricSolver:
@@ -158,9 +181,16 @@ class SymmetricSolver:
     Parameters
     ----------
     backend : {"auto", "pardiso", "cholmod", "splu"}
+    precision : {"double", "single"}
+        Default precision of :meth:`factorize`'s factors. "single" is PARDISO's
+        float32 factorisation (module docstring); the other backends factorise
+        in double precision whatever is asked (see ``Factorization.precision``).
+        One PARDISO workspace per matrix type and precision.
     """
 
-    def __init__(self, backend: str = "auto"):
+    def __init__(self, backend: str = "auto", precision: str = "double"):
+        _check_precision(precision)
+        self.precision = precision
         self.backend = available_backends()[0] if backend == "auto" else backend
         if self.backend not in ("pardiso", "cholmod", "splu"):
             raise ValueError(f"unknown factorisation backend {backend!r}")
@@ -171,8 +201,10 @@ class SymmetricSolver:
         self.n_factorizations = 0
 
     def factorize(self, A: sp.spmatrix, require_pd: bool = False,
-                  shift: float = 0.0) -> Factorization:
+                  shift: float = 0.0, precision: str | None = None) -> Factorization:
         """Factorise ``A + shift I`` (A symmetric, both triangles stored).
+
+        ``precision`` overrides the workspace's default for this factorisation.
 
         Raises
         ------
@@ -184,8 +216,11 @@ class SymmetricSolver:
         A = sp.csr_matrix(A)
         n = A.shape[0]
         self.n_factorizations += 1
+        if precision is not None:
+            _check_precision(precision)
         if self.backend == "pardiso":
-            return self._factorize_pardiso(self._upper(A, shift), n, require_pd)
+            single = (precision or self.precision) == "single"
+            return self._factorize_pardiso(self._upper(A, shift), n, require_pd, single)
         if shift:
             A = A + shift * sp.eye(n, format="csr")
         if self.backend == "cholmod":
@@ -251,42 +286,44 @@ class SymmetricSolver:
             data[diag] += shift
         return sp.csr_matrix((data, indices, indptr), shape=A.shape)
 
-    def _factorize_pardiso(self, upper, n, require_pd):
+    def _factorize_pardiso(self, upper, n, require_pd, single=False):
         from pypardiso.pardiso_wrapper import PyPardisoError
 
         # a definiteness test by Cholesky (mtype 2; fails with error -4 on an
         # indefinite matrix, ~1/3 cheaper than the LDL^T), else the symmetric-
         # indefinite LDL^T with its inertia (mtype -2); one workspace each
         mtype = 2 if require_pd else -2
-        solver = self._solvers.get(mtype)
+        key = (mtype, single)
+        solver = self._solvers.get(key)
         if solver is None:
-            solver = self._solvers[mtype] = _pardiso_solver()
+            solver = self._solvers[key] = _pardiso_solver(single)
             solver.set_matrix_type(mtype)
-        upper.data = np.ascontiguousarray(upper.data, dtype=float)  # ctypes reads it raw
+        dtype = np.float32 if single else float
+        upper.data = np.ascontiguousarray(upper.data, dtype=dtype)  # ctypes reads it raw
         if not (upper.indptr.dtype == upper.indices.dtype == np.int32):
             upper = sp.csr_matrix((upper.data, upper.indices.astype(np.int32),
                                    upper.indptr.astype(np.int32)), shape=upper.shape)
         if not np.all(np.diff(upper.indptr)):
             raise SingularFactorization("the matrix has an empty row")
-        old = self._patterns.get(mtype)
+        old = self._patterns.get(key)
         same = (
             old is not None
             and len(old[1]) == len(upper.indices)
             and np.array_equal(old[0], upper.indptr)
             and np.array_equal(old[1], upper.indices)
         )
-        rhs = np.zeros((n, 1))
+        rhs = np.zeros((n, 1), dtype=dtype)
         try:
             if not same:
                 _pardiso_call(solver, 11, upper, rhs)
-                self._patterns[mtype] = (upper.indptr.copy(), upper.indices.copy())
+                self._patterns[key] = (upper.indptr.copy(), upper.indices.copy())
                 self.n_analyses += 1
             _pardiso_call(solver, 22, upper, rhs)
         except PyPardisoError as exc:
             if mtype == 2 and exc.value == -4:
                 raise NotPositiveDefinite("Cholesky factorisation met a non-positive pivot") \
                     from exc
-            self._patterns.pop(mtype, None)
+            self._patterns.pop(key, None)
             raise SingularFactorization(f"PARDISO factorisation failed: {exc}") from exc
         if mtype == 2:
             n_pos, n_neg = n, 0
@@ -297,10 +334,11 @@ class SymmetricSolver:
         def solve(b, solver=solver, upper=upper, token=token):
             if token != self.n_factorizations:
                 raise RuntimeError("this factorisation was replaced by a later one")
-            rhs = np.asfortranarray(b.reshape(n, -1), dtype=float)
-            return _pardiso_call(solver, 33, upper, rhs).reshape(b.shape)
+            rhs = np.asfortranarray(b.reshape(n, -1), dtype=dtype)
+            return _pardiso_call(solver, 33, upper, rhs).astype(float).reshape(b.shape)
 
-        return Factorization("pardiso", solve, n_pos, n_neg)
+        return Factorization("pardiso", solve, n_pos, n_neg,
+                             "single" if single else "double")
 
     def __del__(self):
         for solver in getattr(self, "_solvers", {}).values():
@@ -375,7 +413,9 @@ def lowest_eigenvalues(
     s = shift
     while True:
         try:
-            fac = solver.factorize(A, require_pd=True, shift=s)
+            # double precision whatever the workspace's default: shift-invert
+            # Lanczos needs the inverse to ~tol, not to a float32 factor's error
+            fac = solver.factorize(A, require_pd=True, shift=s, precision="double")
             break
         except NotPositiveDefinite:
             s *= 4.0

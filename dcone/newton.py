@@ -48,6 +48,15 @@ RESOLUTION = 1e-8
 # successive Newton steps this parallel (cosine) count as one slide (see ``slide``)
 SLIDE_COS = 0.99
 MAX_SLIDE = 64.0  # and extended at most this many times
+# a single-precision Newton step is refined (against the double-precision
+# tangent) until its residual is at most FORCING ||g|| (an inexact Newton step),
+# with at most MAX_REFINE corrections; if it cannot get there the minimiser goes
+# on in double precision. The paper lattice's steps (seeds 0-3) had residuals
+# 2e-7 ... 2.5e-2 ||g||, the FEM d-cone's at mesh 6 5e-7 ... 3e-2: with 1e-2 one
+# of seed 1's last steps failed it (2.5e-2 at mu = 2.5e-9 of the diagonal, and
+# a correction did not lower it), at 0.1 none did
+FORCING = 0.1
+MAX_REFINE = 3
 
 
 def _finite(val, grad) -> bool:
@@ -60,6 +69,53 @@ def _evaluate(fun, x, order):
     if isinstance(r, tuple):
         return r[0], r[1]
     return r, None
+
+
+def _shift_search(solver, H, mu, grow, diag_scale, precision):
+    """The first ``mu, grow mu, ...`` at which ``H + mu I`` has a Cholesky factor.
+
+    Returns ``(factorization or None, mu, attempts)``; None when no shift up to
+    1e12 of the diagonal scale made it positive definite.
+    """
+    attempts = 0
+    while mu < 1e12 * diag_scale:
+        attempts += 1
+        try:
+            return solver.factorize(H, require_pd=True, shift=mu, precision=precision), \
+                mu, attempts
+        except (NotPositiveDefinite, SingularFactorization):
+            mu = max(grow * mu, 1e-8 * diag_scale)
+    return None, mu, attempts
+
+
+def _refined_step(H, mu, g, p, fac):
+    """Iterative refinement of a single-precision Newton step ``p``.
+
+    The residual ``r = (H + mu I) p + g`` is formed in double precision and
+    corrected with the single-precision factor, ``p <- p - fac.solve(r)``, until
+    ||r||_2 <= FORCING ||g||_2 (an inexact Newton step: locally linear
+    convergence at rate ~FORCING where the exact step converges quadratically;
+    the chord steps after it take up the rest) or MAX_REFINE corrections were
+    made or the residual stopped falling. The float32 factor's relative error
+    is ~6e-8 cond(H + mu I), but its residual stays small: the paper lattice's
+    steps had 2e-7 ... 3e-2 ||g|| even at mu = 1e-10 of the diagonal, so a step
+    is usually taken as it is. The step is a descent direction either way (the
+    float32 factor is that of a positive definite matrix).
+
+    Returns ``(p, corrections, ok)``.
+    """
+    target = FORCING * float(np.linalg.norm(g))
+    r = H @ p + mu * p + g
+    res = float(np.linalg.norm(r))
+    done = 0
+    while res > target and done < MAX_REFINE:
+        q = p - fac.solve(r)
+        rq = H @ q + mu * q + g
+        done += 1
+        if not float(np.linalg.norm(rq)) < res:
+            break  # the factor is too inexact for this matrix
+        p, r, res = q, rq, float(np.linalg.norm(rq))
+    return p, done, res <= target
 
 
 def _extend(fun, x, p, f1, g1, big, max_step):
@@ -140,6 +196,7 @@ def newton_minimize(
     slide: bool = True,
     factorization=None,
     first_shift: float = 0.0,
+    factor_precision: str = "double",
 ) -> OptimizeResult:
     """Minimise ``fun`` by a shifted Newton method.
 
@@ -232,6 +289,16 @@ def newton_minimize(
         unshifted Cholesky succeeds or fails on round-off alone -- at the paper
         scene's minimum (lowest eigenvalue -2.2e-14) it fails, 1e-14 of the
         diagonal succeeds -- and a failed attempt costs a full factorisation.
+    factor_precision : {"double", "single"}
+        Precision of the Newton steps' factorisations (and so of the chord
+        steps' solves). "single": float32 PARDISO (half the factor's memory
+        traffic; the paper lattice's Cholesky 0.17 -> 0.10 s, a solve 9.8 ->
+        6.1 ms), each Newton step refined against the double-precision H to a
+        residual of FORCING ||g|| (:func:`_refined_step`); where that fails
+        (cond(H + mu I) near 1 / 6e-8) the minimiser goes on in double precision
+        for the rest of the call (``factor_precision`` in the result says which
+        it ended in). The minimum check is always double precision. Backends
+        other than PARDISO factorise in double precision either way.
 
     Returns
     -------
@@ -241,11 +308,15 @@ def newton_minimize(
         ``nslide`` (Newton steps extended by ``slide``),
         ``gradient_norm``, ``factorization`` (the last Newton step's, or the
         one given; for the next problem's ``factorization``),
-        ``lowest_eigenvalues`` (or None), ``escapes``, ``backend``.
+        ``lowest_eigenvalues`` (or None), ``escapes``, ``backend``,
+        ``factor_precision`` (the one in use at the end), ``nrefine``
+        (refinement corrections of single-precision Newton steps).
     """
+    if factor_precision not in ("double", "single"):
+        raise ValueError(f"factor_precision = {factor_precision!r} must be 'double' or 'single'")
     x = np.array(x0, dtype=float)
     n = x.size
-    nfev = njev = nhev = nfact = nchord = nslide = 0
+    nfev = njev = nhev = nfact = nchord = nslide = nrefine = 0
     p_prev = None
     escapes = 0
     stalled = 0  # escapes since the last saddle found lower than the one before
@@ -259,7 +330,7 @@ def newton_minimize(
     f = np.nan
     g = np.full(n, np.nan)
     if solver is None:
-        solver = SymmetricSolver(backend)
+        solver = SymmetricSolver(backend, precision=factor_precision)
     fac = factorization
     chorded = False  # the chord steps on ``factorization`` reached gtol
     if fac is not None:
@@ -357,24 +428,29 @@ def newton_minimize(
         # the diagonal) grows x16: 6 instead of 10 failed factorisations there;
         # from a previous shift x4, to stay near the least
         grow = 16.0 if fresh else 4.0
-        fac = None
-        while mu < 1e12 * diag_scale:
-            try:
-                fac = solver.factorize(H, require_pd=True, shift=mu)
-                nfact += 1
-                break
-            except (NotPositiveDefinite, SingularFactorization):
-                nfact += 1
-                mu = max(grow * mu, 1e-8 * diag_scale)
+        try:
+            while True:
+                fac, mu, attempts = _shift_search(solver, H, mu, grow, diag_scale,
+                                                  factor_precision)
+                nfact += attempts
+                if fac is None:
+                    break
+                p = -fac.solve(g)
+                if fac.precision != "single":
+                    break
+                p, corrections, ok = _refined_step(H, mu, g, p, fac)
+                nrefine += corrections
+                if ok:
+                    break
+                factor_precision = "double"  # from here on: too ill-conditioned
+                grow = 4.0
+        except SingularFactorization as exc:
+            status, detail = 4, f" at iteration {it}: {exc}"
+            break
         if fac is None:
             status, detail = 4, f" at iteration {it}"
             break
         fac_backend = fac.backend
-        try:
-            p = -fac.solve(g)
-        except SingularFactorization as exc:
-            status, detail = 4, f" at iteration {it}: {exc}"
-            break
         # line search on the capped step; raise the shift if it cannot descend
         accepted = False
         slack = 1e-13 * (abs(f) + 1.0)  # round-off in the energy's comparison
@@ -425,7 +501,8 @@ def newton_minimize(
             if mu >= 1e12 * diag_scale:
                 break
             try:
-                fac = solver.factorize(H, require_pd=False, shift=mu)
+                fac = solver.factorize(H, require_pd=False, shift=mu,
+                                       precision=factor_precision)
                 nfact += 1
                 p = -fac.solve(g)
             except SingularFactorization as exc:
@@ -492,6 +569,8 @@ def newton_minimize(
         escapes=escapes,
         backend=fac_backend,
         factorization=fac,
+        factor_precision=factor_precision,
+        nrefine=nrefine,
     )
 
 

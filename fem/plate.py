@@ -529,7 +529,8 @@ def default_gtol(plate: FvKPlate, x: np.ndarray) -> float:
 
 
 def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=100,
-                callback=None, eig_check=False, backend="auto", plate=None, max_chord=None):
+                callback=None, eig_check=False, backend="auto", plate=None, max_chord=None,
+                factor_precision="single"):
     """Minimise the plate energy from ``x0`` (default: flat, centre at its deflection).
 
     ``plate`` reuses an :class:`FvKPlate` already built for ``mesh`` and ``model``
@@ -537,7 +538,8 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     chord steps per Newton step (:func:`dcone.newton.newton_minimize`); None:
     ``CHORD_STEPS`` on a plate with the in-plane rotation mode (the full sheet
     with a free in-plane edge, where a d-cone's fold slides in azimuth) of at
-    least ``CHORD_DOFS`` free dofs, else none.
+    least ``CHORD_DOFS`` free dofs, else none. ``factor_precision``: of the
+    Newton steps' factorisations (:func:`dcone.newton.newton_minimize`).
 
     Returns
     -------
@@ -562,7 +564,8 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,
                           max_chord=max_chord, gtol_floor=floor,
-                          first_shift=ROTATION_SHIFT if plate.has_rotation_mode else 0.0)
+                          first_shift=ROTATION_SHIFT if plate.has_rotation_mode else 0.0,
+                          factor_precision=factor_precision)
     x[plate.free] = res.x
     res.x = x
     res.plate = plate

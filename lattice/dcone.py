@@ -302,13 +302,13 @@ def _estimate_C_p(J: float, epsilon: float, R: float, a: float, target: float) -
 
 
 def _run_method(energy: DconeEnergy, base, u0, method, gtol, maxiter, max_step, callback, backend,
-                eig_check=True, solver=None, factorization=None):
+                eig_check=True, solver=None, factorization=None, factor_precision="single"):
     fun = energy.objective(base)
     if method == "newton":
         return newton_minimize(
             fun, u0, gtol=gtol, maxiter=maxiter, max_step=max_step, callback=callback,
             backend=backend, eig_check=eig_check, solver=solver, factorization=factorization,
-            first_shift=ROTATION_SHIFT,
+            first_shift=ROTATION_SHIFT, factor_precision=factor_precision,
         )
     it = [0]
 
@@ -374,6 +374,7 @@ def solve_dcone(
     eps_tol: float = 1e-4,
     distance_tol: float = 0.05,
     backend: str = "auto",
+    factor_precision: str = "single",
     callback=None,
 ) -> OptimizeResult:
     """Solve the lattice d-cone.
@@ -427,6 +428,15 @@ def solve_dcone(
         still to be found: that pass only measures how far the estimates are off
         (C_p by ~2x, epsilon by ~5 % on the scenes tried), and relaxing it
         further is work the next pass undoes.
+    backend : str
+        Factorisation backend (:class:`dcone.linalg.SymmetricSolver`).
+    factor_precision : {"single", "double"}
+        Precision of the Newton steps' factorisations
+        (:func:`dcone.newton.newton_minimize`): float32 PARDISO with a
+        double-precision residual check, falling back to double where that
+        fails; the minimum check is double precision either way. The paper
+        scene in single precision: 7.0-7.5 s against 9.2-9.4 s on one core,
+        the same kind of minimum (docs/benchmarks.md, session 13).
     callback : callable, optional
         Progress ``callback(info)``; ``info`` also has ``outer``.
 
@@ -438,7 +448,8 @@ def solve_dcone(
         ``nfev``, ``nhev``, ``force_norm_inf``, ``epsilon`` (measured),
         ``push_force``, ``C_p``, ``min_rim_distance``, ``z_contact``,
         ``z_centre``, ``hessian_lowest_eigenvalues``, ``outer_iterations``,
-        ``wall_seconds``, ``history`` (per pass).
+        ``wall_seconds``, ``factor_precision`` (the one the last pass ended in),
+        ``history`` (per pass).
     """
     if (epsilon is None) == (force is None):
         raise ValueError("give exactly one of epsilon (deflection mode) or force (force mode)")
@@ -514,8 +525,10 @@ def solve_dcone(
         exact = final or near  # to gtol
         tol = gtol if exact else max(gtol, first_pass_gtol if outer == 0 else pass_gtol)
         res = _run_method(energy, x, u0, method, tol, maxiter, max_step, cb, backend, final,
-                          solver, fac if exact else None)
+                          solver, fac if exact else None, factor_precision)
         fac = getattr(res, "factorization", None)
+        # a pass that had to leave single precision: the later passes start in double
+        factor_precision = getattr(res, "factor_precision", factor_precision)
         x = energy.positions(res.x, x)
         for key in total:
             total[key] += int(getattr(res, key, 0) or 0)
@@ -525,6 +538,8 @@ def solve_dcone(
                             chord_steps=int(getattr(res, "nchord", 0) or 0),
                             factorizations=int(getattr(res, "nfact", 0) or 0),
                             escapes=int(getattr(res, "escapes", 0) or 0),
+                            factor_precision=getattr(res, "factor_precision", None),
+                            refinements=int(getattr(res, "nrefine", 0) or 0),
                             lowest_eigenvalues=getattr(res, "lowest_eigenvalues", None),
                             min_rim_distance=contact["min_distance"], epsilon=float(eps_meas),
                             success=bool(res.success), message=str(res.message)))
@@ -597,6 +612,7 @@ def solve_dcone(
         history=history,
         method=method,
         backend=res.backend,
+        factor_precision=getattr(res, "factor_precision", None),
         wall_seconds=time.perf_counter() - t0,
         mode="deflection" if force is None else "force",
     )

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fem.mesh import sheet_mesh
-from fem.plate import PlateModel, solve_plate
+from fem.plate import PlateModel, default_gtol, solve_plate
 
 R, D, NU = 1.0, 1.0, 0.3
 CLOSED = {
@@ -76,10 +76,13 @@ def test_rim_penalty_is_unilateral():
     assert up.success and w_rim.max() < 1e-6 and up.reaction > 0
     # pushed down: the sheet leaves the rim, no rim force, no energy -- up to
     # round-off: a rigid tilt about a rim point is free, and a rim node left at
-    # w ~ 4e-16 (measured) costs 1e6 x (4e-16)^2 ~ 1e-25 (measured 6e-28)
+    # w ~ 4e-16 (measured) costs 1e6 x (4e-16)^2 ~ 1e-25 (measured 6e-28) -- and
+    # no push force, to the solve's tolerance: the free sheet balances the push
+    # by its residual forces, each within gtol (measured: 2.8e-9 with float32
+    # factors, 3 Newton steps to gtol = 2.8e-9; 1.1e-11 in double, 33 steps)
     down = solve_plate(mesh, PlateModel(**base, deflection=-0.01))
     assert down.energy["rim"] < 1e-20
-    assert abs(down.reaction) < 1e-9
+    assert abs(down.reaction) < 2 * default_gtol(down.plate, down.plate.initial())
 
 
 @pytest.mark.parametrize("element,edge", [("p3-morley", "free"), ("p3-argyris", "free"),

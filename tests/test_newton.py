@@ -388,9 +388,9 @@ def test_first_shift_skips_the_unshifted_factorisation_of_a_singular_hessian():
         return f, g, (D.T @ sp.diags(1 + 3 * d**2) @ D).tocsr()
 
     class Recording(SymmetricSolver):
-        def factorize(self, A, require_pd=False, shift=0.0):
+        def factorize(self, A, require_pd=False, shift=0.0, precision=None):
             self.tried.append(shift / float(np.max(np.abs(A.diagonal()))))
-            return super().factorize(A, require_pd, shift)
+            return super().factorize(A, require_pd, shift, precision)
 
     x0 = np.random.default_rng(1).standard_normal(41)
     for first_shift in (0.0, 1e-8):
@@ -407,3 +407,76 @@ def test_first_shift_skips_the_unshifted_factorisation_of_a_singular_hessian():
             # of the singular H succeeded here on round-off and moved the chain by
             # ~10 along it (not asserted: that depends on the backend's round-off)
             assert abs(np.mean(res.x) - np.mean(x0)) < 1e-6
+
+
+def _laplacian(n):
+    """The 1-D Dirichlet Laplacian tridiag(-1, 2, -1): cond ~ 4 n^2 / pi^2."""
+    one = np.ones(n)
+    return sp.diags([-one[1:], 2 * one, -one[1:]], [-1, 0, 1], format="csr")
+
+
+def test_a_single_precision_factor_solves_to_float32_accuracy():
+    pytest.importorskip("pypardiso")
+    from dcone.linalg import NotPositiveDefinite, SymmetricSolver
+
+    n = 40  # the 2-D Laplacian on a 40 x 40 grid plus 0.1 I: cond ~ 80
+    L1 = _laplacian(n)
+    A = (sp.kron(sp.identity(n), L1) + sp.kron(L1, sp.identity(n))
+         + 0.1 * sp.identity(n * n)).tocsr()
+    b = np.random.default_rng(0).standard_normal(n * n)
+    exact = SymmetricSolver("pardiso").factorize(A, require_pd=True).solve(b)
+    solver = SymmetricSolver("pardiso", precision="single")
+    fac = solver.factorize(A, require_pd=True)
+    x = fac.solve(b)
+    assert fac.precision == "single" and x.dtype == np.float64
+    err = np.linalg.norm(x - exact) / np.linalg.norm(exact)
+    # float32 (eps 6e-8) and not float64: above double's ~1e-15 cond, within
+    # float32's cond * eps
+    assert 1e-10 < err < 80 * 6e-8
+    # the same workspace factorises in double when asked (the minimum check does)
+    fac = solver.factorize(A, require_pd=True, precision="double")
+    assert fac.precision == "double"
+    assert np.linalg.norm(fac.solve(b) - exact) / np.linalg.norm(exact) < 1e-12
+    # an indefinite matrix fails the single-precision Cholesky as the double one
+    with pytest.raises(NotPositiveDefinite):
+        solver.factorize(A - 0.2 * sp.identity(n * n), require_pd=True)
+    # SuperLU has no single precision: it factorises in double and says so
+    assert SymmetricSolver("splu", precision="single").factorize(A).precision == "double"
+
+
+def test_an_unknown_factor_precision_is_refused():
+    from dcone.linalg import SymmetricSolver
+
+    with pytest.raises(ValueError, match=r"^precision = 'half' must be 'double' or 'single'$"):
+        SymmetricSolver("splu", precision="half")
+    with pytest.raises(ValueError, match=r"^factor_precision = 'float' must be 'double' or "
+                                         r"'single'$"):
+        newton_minimize(_chain(np.zeros(3)), np.zeros(3), factor_precision="float")
+
+
+@pytest.mark.parametrize("n", [500, 20000])
+def test_single_precision_newton_steps_are_checked_and_fall_back_to_double(n):
+    # f = x.A x / 2 - 1.x with A the 1-D Laplacian: x_i = i (n + 1 - i) / 2.
+    # n = 500 (cond 1e5): the float32 step's residual is within FORCING ||g||,
+    # taken as it is, the chord steps on the float32 factor finish. n = 20000
+    # (cond 1.6e8 ~ 1 / float32's eps): refinement cannot reach it (measured:
+    # 3 corrections), so the step is redone in double precision and the solve
+    # ends there
+    pytest.importorskip("pypardiso")
+    A, b = _laplacian(n), np.ones(n)
+
+    def quadratic(x, order=1):
+        Ax = A @ x
+        f, g = 0.5 * x @ Ax - b @ x, Ax - b
+        return (f, g) if order < 2 else (f, g, A)
+
+    res = newton_minimize(quadratic, np.zeros(n), gtol=1e-7, eig_check=False, backend="pardiso",
+                          factor_precision="single")
+    assert res.success, res.message
+    i = np.arange(1, n + 1)
+    exact = i * (n + 1 - i) / 2
+    assert np.max(np.abs(res.x - exact)) < 1e-6 * np.max(exact)
+    if n == 500:
+        assert res.factor_precision == "single" and res.nrefine == 0 and res.nfact == 1
+    else:
+        assert res.factor_precision == "double" and res.nrefine >= 1 and res.nfact == 2
