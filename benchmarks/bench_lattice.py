@@ -28,7 +28,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 PAPER = (60, 38.0, 0.102, 0.095)  # Wang & Witten's scene: R_p, R, h, epsilon
 
 
-def _solve(side, R, h, eps, method, gtol, maxiter, seed=0):
+def _solve(side, R, h, eps, method, gtol, maxiter, seed=0, factor_precision="single"):
     import lattice
     from compare.shape import lifted_regions
     from lattice.dcone import solve_dcone
@@ -36,7 +36,7 @@ def _solve(side, R, h, eps, method, gtol, maxiter, seed=0):
     lat = lattice.hexagon(side)
     t0 = time.perf_counter()
     res = solve_dcone(lat, R=R, h=h, epsilon=eps, method=method, gtol=gtol, maxiter=maxiter,
-                      seed=seed)
+                      seed=seed, factor_precision=factor_precision)
     wall = time.perf_counter() - t0
     lr = lifted_regions(lat.points, res.positions, R)
     return dict(
@@ -46,6 +46,10 @@ def _solve(side, R, h, eps, method, gtol, maxiter, seed=0):
         force_norm_inf=float(res.force_norm_inf), converged=bool(res.success),
         message=res.message, energy=res.energy["total"], lifted_regions=lr["count"],
         lowest_eigenvalues=res.hessian_lowest_eigenvalues, vertices=lat.n_vertices,
+        factor_precision=factor_precision if method == "newton" else None,
+        factor_precision_end=res.factor_precision,
+        factorizations=sum(p["factorizations"] for p in res.history),
+        chord_steps=sum(p["chord_steps"] for p in res.history),
     )
 
 
@@ -115,6 +119,9 @@ def main():
     ap.add_argument("--seeds", type=int, nargs="+", default=[0],
                     help="seeds of the paper scene's start (one solve each)")
     ap.add_argument("--no-cg", action="store_true", help="skip the Newton-vs-CG comparison")
+    ap.add_argument("--factor-precision", choices=["single", "double", "both"], default="single",
+                    help="the Newton factorisations' precision (solver.factor_precision); "
+                         "both: each seed in double, then in single")
     ap.add_argument("--no-warmup", action="store_true",
                     help="time the first solve cold (with the process's numba start)")
     args = ap.parse_args()
@@ -133,7 +140,10 @@ def main():
     host = [host_reference()] if not args.quick else []
     runs = []
     if not args.quick:
-        runs += [_solve(*PAPER, "newton", 1e-8, 500, seed) for seed in args.seeds]
+        precisions = (["double", "single"] if args.factor_precision == "both"
+                      else [args.factor_precision])
+        runs += [_solve(*PAPER, "newton", 1e-8, 500, seed, fp)
+                 for seed in args.seeds for fp in precisions]
     if not args.quick:
         host.append(host_reference())
     out = dict(runs=runs, mkl_threads=os.environ["MKL_NUM_THREADS"], warmup_seconds=warmup,
@@ -149,7 +159,9 @@ def main():
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "lattice.json").write_text(json.dumps(out, indent=2) + "\n")
     for r in runs:
-        print(f"R_p={r['side']:3d} seed {r['seed']} {r['method']:6s} {r['wall_seconds']:8.1f} s "
+        fp = r["factor_precision"] or "-"
+        print(f"R_p={r['side']:3d} seed {r['seed']} {r['method']:6s} {fp:6s} "
+              f"{r['wall_seconds']:8.1f} s "
               f"{r['iterations']:7d} it |F|={r['force_norm_inf']:.1e} "
               f"converged={r['converged']} folds={r['lifted_regions']}")
     for when, ref in zip(("before", "after"), host, strict=False):  # none with --quick
