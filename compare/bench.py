@@ -1,6 +1,8 @@
 """``dcone bench``: work-precision of the lattice minimisers on one scene.
 
-For each method (Newton, scipy L-BFGS, the paper's nonlinear CG and, with the
+For each method (Newton with single-precision factorisations -- the default,
+``solver.factor_precision`` -- and with double-precision ones,
+``newton-double``; scipy L-BFGS; the paper's nonlinear CG and, with the
 ``bench`` extra, LAMMPS' ``cg``, ``hftn`` and ``fire`` on the same lattice
 model, :mod:`compare.peer`) and each force tolerance, the wall time,
 iterations and evaluations, and the error of the energy and of the
@@ -81,8 +83,12 @@ def _solve(plan, method, gtol, C_p=None, energy=None):
     where the solver did not (only Newton computes its lowest eigenvalues)."""
     from lattice.dcone import hessian_lowest_eigenvalues
 
-    over = [*plan["overrides"], f"solver.method={method}", f"solver.gtol={gtol}",
-            f"solver.maxiter={plan['maxiter'][method]}"]
+    # "newton-double": the Newton solver with double-precision factorisations
+    base, _, precision = method.partition("-")
+    over = [*plan["overrides"], f"solver.method={base}", f"solver.gtol={gtol}",
+            f"solver.maxiter={plan['maxiter'][base]}"]
+    if precision:
+        over.append(f"solver.factor_precision={precision}")
     if C_p is not None:  # the reference's calibrated rim: every run solves one problem
         over.append(f"rim.strength={C_p!r}")
     scene = load_scene(preset=plan["preset"], overrides=over)
@@ -159,7 +165,8 @@ def energy_check(ref) -> dict:
     return dict(dcone=ours, lammps=theirs, relative_difference=abs(theirs - ours) / abs(ours))
 
 
-def work_precision(out: Path, quick: bool = False, methods=("newton", "lbfgs", "cg"),
+def work_precision(out: Path, quick: bool = False,
+                   methods=("newton", "newton-double", "lbfgs", "cg"),
                    peers: bool | None = None) -> dict:
     """Run the work-precision study; write ``bench.json`` and ``work_precision.png``.
 

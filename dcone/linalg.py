@@ -166,6 +166,12 @@ def _pardiso_call(solver, phase: int, A: sp.csr_matrix, b: np.ndarray) -> np.nda
     return x
 
 
+# an empty upper-triangle CSR per precision, for the phases that read no matrix
+_EMPTY = {p: sp.csr_matrix((np.zeros(0, dtype=np.float32 if p else float),
+                            np.zeros(0, dtype=np.int32), np.zeros(1, dtype=np.int32)),
+                           shape=(0, 0)) for p in (0, 1)}
+
+
 def _check_precision(precision) -> None:
     if precision not in ("double", "single"):
         raise ValueError(f"precision = {precision!r} must be 'double' or 'single'")
@@ -194,8 +200,9 @@ class SymmetricSolver:
         self.backend = available_backends()[0] if backend == "auto" else backend
         if self.backend not in ("pardiso", "cholmod", "splu"):
             raise ValueError(f"unknown factorisation backend {backend!r}")
-        self._solvers = {}  # PARDISO workspace per matrix type
+        self._solvers = {}  # PARDISO workspace per matrix type and precision
         self._patterns = {}
+        self._holding = set()  # the workspaces holding a numerical factor
         self._upper_map = None
         self.n_analyses = 0
         self.n_factorizations = 0
@@ -312,6 +319,14 @@ class SymmetricSolver:
             and np.array_equal(old[0], upper.indptr)
             and np.array_equal(old[1], upper.indices)
         )
+        # a new factorisation replaces every earlier one (their solves refuse,
+        # below), so the other workspaces' factors are released: the float32
+        # Newton factor and the minimum check's float64 one are not held at
+        # once (R_p = 240: 0.6 GB of the peak)
+        for other in self._holding - {key}:
+            _pardiso_call(self._solvers[other], 0, _EMPTY[self._solvers[other].iparm[27]],
+                          np.zeros((0, 1), dtype=np.float32 if other[1] else float))
+        self._holding = {key}
         rhs = np.zeros((n, 1), dtype=dtype)
         try:
             if not same:

@@ -13,12 +13,13 @@ def test_bench_quick(tmp_path):
     assert res.exit_code == 0, res.output
     s = json.loads((tmp_path / "bench.json").read_text())
     assert (tmp_path / "work_precision.png").stat().st_size > 1000
-    assert {r["method"] for r in s["runs"]} == {"newton", "lbfgs", "cg"}
-    assert len(s["runs"]) == 6  # converged or not, nothing dropped
+    assert {r["method"] for r in s["runs"]} == {"newton", "newton-double", "lbfgs", "cg"}
+    assert len(s["runs"]) == 8  # converged or not, nothing dropped
     assert s["reference"]["force_norm_inf"] <= 1e-10
-    newton = [r for r in s["runs"] if r["method"] == "newton"]
-    # a tighter force tolerance gives a more accurate energy (measured 1.3e-2 -> 1.9e-4)
-    assert newton[1]["energy_error"] < newton[0]["energy_error"]
+    for method in ("newton", "newton-double"):  # float32 / float64 factorisations
+        newton = [r for r in s["runs"] if r["method"] == method]
+        # a tighter force tolerance gives a more accurate energy (measured 1.3e-2 -> 1.9e-4)
+        assert newton[1]["energy_error"] < newton[0]["energy_error"]
     for r in s["runs"]:
         assert {"wall_seconds", "iterations", "function_evaluations", "converged"} <= set(r)
     # the plates: every case and element on four meshes, second order in h

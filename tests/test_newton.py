@@ -434,9 +434,17 @@ def test_a_single_precision_factor_solves_to_float32_accuracy():
     # float32's cond * eps
     assert 1e-10 < err < 80 * 6e-8
     # the same workspace factorises in double when asked (the minimum check does)
+    single = fac
     fac = solver.factorize(A, require_pd=True, precision="double")
     assert fac.precision == "double"
     assert np.linalg.norm(fac.solve(b) - exact) / np.linalg.norm(exact) < 1e-12
+    # which replaces the float32 factor (released): its solve refuses
+    with pytest.raises(RuntimeError, match="replaced by a later one"):
+        single.solve(b)
+    # and a float32 factorisation after the release reuses its analysis
+    analyses = solver.n_analyses
+    again = solver.factorize(A, require_pd=True).solve(b)
+    assert solver.n_analyses == analyses and np.array_equal(again, x)
     # an indefinite matrix fails the single-precision Cholesky as the double one
     with pytest.raises(NotPositiveDefinite):
         solver.factorize(A - 0.2 * sp.identity(n * n), require_pd=True)
