@@ -7,7 +7,7 @@ For each method (Newton with single-precision factorisations -- the default,
 model, :mod:`compare.peer`) and each force tolerance, the wall time,
 iterations and evaluations, and the error of the energy and of the
 sector-band and rim-region integrals against the tightest Newton solve (the
-reference; its own precision is its ||F||). A run counts as converged only at
+reference, in double precision; its own precision is its ||F||). A run counts as converged only at
 a minimum: ||F||_inf <= gtol *and* no negative Hessian eigenvalue on the free
 dofs (:func:`lattice.dcone.hessian_lowest_eigenvalues`, computed for every run,
 ours and LAMMPS'). Failed or unconverged runs are listed, not dropped. BLAS/MKL
@@ -177,7 +177,8 @@ def work_precision(out: Path, quick: bool = False,
     plan = QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    ref, solved = _solve(plan, "newton", 1e-10)
+    # the reference in double precision: not one of the single-precision runs' own
+    ref, solved = _solve(plan, "newton-double", 1e-10)
     state = energy = None
     if solved is not None:
         # one lattice and energy (the reference's C_p) for every run's minimum check

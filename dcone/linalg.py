@@ -149,6 +149,10 @@ def _pardiso_call(solver, phase: int, A: sp.csr_matrix, b: np.ndarray) -> np.nda
     from pypardiso.pardiso_wrapper import PyPardisoError
 
     i32 = ctypes.POINTER(ctypes.c_int32)
+    dtype = _real(bool(solver.iparm[27]))
+    if not (A.data.dtype == b.dtype == dtype):  # ctypes reads the buffers raw
+        raise TypeError(f"PARDISO workspace takes {np.dtype(dtype).name} arrays, got "
+                        f"{A.data.dtype.name} and {b.dtype.name}")
     real = ctypes.POINTER(ctypes.c_float if solver.iparm[27] else ctypes.c_double)
     x = np.zeros_like(b)
     err = ctypes.c_int32(0)
@@ -166,15 +170,15 @@ def _pardiso_call(solver, phase: int, A: sp.csr_matrix, b: np.ndarray) -> np.nda
     return x
 
 
-# an empty upper-triangle CSR per precision, for the phases that read no matrix
-_EMPTY = {p: sp.csr_matrix((np.zeros(0, dtype=np.float32 if p else float),
-                            np.zeros(0, dtype=np.int32), np.zeros(1, dtype=np.int32)),
-                           shape=(0, 0)) for p in (0, 1)}
+def _real(single: bool):
+    """The floating-point type of a PARDISO workspace's arrays."""
+    return np.float32 if single else np.float64
 
 
-def _check_precision(precision) -> None:
+def check_precision(precision, name: str = "precision") -> None:
+    """Refuse a factorisation precision other than "double" or "single", by ``name``."""
     if precision not in ("double", "single"):
-        raise ValueError(f"precision = {precision!r} must be 'double' or 'single'")
+        raise ValueError(f"{name} = {precision!r} must be 'double' or 'single'")
 
 
 class SymmetricSolver:
@@ -195,7 +199,7 @@ class SymmetricSolver:
     """
 
     def __init__(self, backend: str = "auto", precision: str = "double"):
-        _check_precision(precision)
+        check_precision(precision)
         self.precision = precision
         self.backend = available_backends()[0] if backend == "auto" else backend
         if self.backend not in ("pardiso", "cholmod", "splu"):
@@ -220,11 +224,11 @@ class SymmetricSolver:
         SingularFactorization
             When the factorisation breaks down.
         """
+        if precision is not None:
+            check_precision(precision)  # before the count: a refused call replaces nothing
         A = sp.csr_matrix(A)
         n = A.shape[0]
         self.n_factorizations += 1
-        if precision is not None:
-            _check_precision(precision)
         if self.backend == "pardiso":
             single = (precision or self.precision) == "single"
             return self._factorize_pardiso(self._upper(A, shift), n, require_pd, single)
@@ -305,7 +309,7 @@ class SymmetricSolver:
         if solver is None:
             solver = self._solvers[key] = _pardiso_solver(single)
             solver.set_matrix_type(mtype)
-        dtype = np.float32 if single else float
+        dtype = _real(single)
         upper.data = np.ascontiguousarray(upper.data, dtype=dtype)  # ctypes reads it raw
         if not (upper.indptr.dtype == upper.indices.dtype == np.int32):
             upper = sp.csr_matrix((upper.data, upper.indices.astype(np.int32),
@@ -324,8 +328,10 @@ class SymmetricSolver:
         # Newton factor and the minimum check's float64 one are not held at
         # once (R_p = 240: 0.6 GB of the peak)
         for other in self._holding - {key}:
-            _pardiso_call(self._solvers[other], 0, _EMPTY[self._solvers[other].iparm[27]],
-                          np.zeros((0, 1), dtype=np.float32 if other[1] else float))
+            real = _real(other[1])
+            empty = sp.csr_matrix((np.zeros(0, dtype=real), np.zeros(0, dtype=np.int32),
+                                   np.zeros(1, dtype=np.int32)), shape=(0, 0))
+            _pardiso_call(self._solvers[other], 0, empty, np.zeros((0, 1), dtype=real))
         self._holding = {key}
         rhs = np.zeros((n, 1), dtype=dtype)
         try:

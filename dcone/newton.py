@@ -28,6 +28,7 @@ from dcone.linalg import (
     NotPositiveDefinite,
     SingularFactorization,
     SymmetricSolver,
+    check_precision,
     lowest_eigenvalues,
 )
 
@@ -297,8 +298,16 @@ def newton_minimize(
         residual of FORCING ||g|| (:func:`_refined_step`); where that fails
         (cond(H + mu I) near 1 / 6e-8) the minimiser goes on in double precision
         for the rest of the call (``factor_precision`` in the result says which
-        it ended in). The minimum check is always double precision. Backends
-        other than PARDISO factorise in double precision either way.
+        it ended in), as it does when no shift gives a float32 Cholesky at all.
+        The minimum check, and the raised-shift LDL^T of a step that could not
+        descend, are always double precision. A shift below float32's
+        resolution of a diagonal entry (~6e-8 of it: ``first_shift`` 1e-8 or
+        the plate's 1e-14) leaves that entry unchanged in the float32 matrix;
+        its rounding perturbs a zero mode by as much, which serves the same
+        purpose (measured: the paper lattice 20-22 factorisations over seeds
+        0-3 against 21-22 in double; the FEM thin full sheet 16 failed
+        attempts against 21). Backends other than PARDISO factorise in double
+        precision either way.
 
     Returns
     -------
@@ -312,8 +321,7 @@ def newton_minimize(
         ``factor_precision`` (the one in use at the end), ``nrefine``
         (refinement corrections of single-precision Newton steps).
     """
-    if factor_precision not in ("double", "single"):
-        raise ValueError(f"factor_precision = {factor_precision!r} must be 'double' or 'single'")
+    check_precision(factor_precision, "factor_precision")
     x = np.array(x0, dtype=float)
     n = x.size
     nfev = njev = nhev = nfact = nchord = nslide = nrefine = 0
@@ -428,12 +436,16 @@ def newton_minimize(
         # the diagonal) grows x16: 6 instead of 10 failed factorisations there;
         # from a previous shift x4, to stay near the least
         grow = 16.0 if fresh else 4.0
+        mu_start = mu
         try:
             while True:
                 fac, mu, attempts = _shift_search(solver, H, mu, grow, diag_scale,
                                                   factor_precision)
                 nfact += attempts
                 if fac is None:
+                    if factor_precision == "single":  # e.g. entries beyond float32's range
+                        factor_precision, mu = "double", mu_start
+                        continue
                     break
                 p = -fac.solve(g)
                 if fac.precision != "single":
@@ -501,8 +513,10 @@ def newton_minimize(
             if mu >= 1e12 * diag_scale:
                 break
             try:
-                fac = solver.factorize(H, require_pd=False, shift=mu,
-                                       precision=factor_precision)
+                # in double: a rare path (the step could not descend), whose
+                # symmetric-indefinite factor would otherwise need its own
+                # float32 workspace, analysis and refinement check
+                fac = solver.factorize(H, require_pd=False, shift=mu, precision="double")
                 nfact += 1
                 p = -fac.solve(g)
             except SingularFactorization as exc:

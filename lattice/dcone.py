@@ -24,7 +24,7 @@ from scipy.optimize import OptimizeResult, minimize
 
 from dcone.assembly import BlockAssembler
 from dcone.geometry import developable_cone
-from dcone.linalg import SymmetricSolver
+from dcone.linalg import SymmetricSolver, check_precision
 from dcone.newton import newton_minimize
 from lattice.energy import bending_energy, push_potential, rim_potential, stretching_energy
 from lattice.mesh import Lattice
@@ -435,8 +435,8 @@ def solve_dcone(
         (:func:`dcone.newton.newton_minimize`): float32 PARDISO with a
         double-precision residual check, falling back to double where that
         fails; the minimum check is double precision either way. The paper
-        scene in single precision: 7.0-7.5 s against 9.2-9.4 s on one core,
-        the same kind of minimum (docs/benchmarks.md, session 13).
+        scene, seeds 0-3 on one core: 6.5-7.9 s against 8.2-10.8 s in double,
+        the same family of minima (docs/benchmarks.md, "Session 13").
     callback : callable, optional
         Progress ``callback(info)``; ``info`` also has ``outer``.
 
@@ -455,6 +455,7 @@ def solve_dcone(
         raise ValueError("give exactly one of epsilon (deflection mode) or force (force mode)")
     if method not in METHODS:
         raise ValueError(f"solver.method must be one of {METHODS}, got {method!r}")
+    check_precision(factor_precision, "factor_precision")  # even where unused (cg, lbfgs)
     t0 = time.perf_counter()
     J = hinge_stiffness(h, k, a)
     eps_guess = epsilon if epsilon is not None else 0.1

@@ -118,6 +118,8 @@ BAD = [
     (["--set", "rim.distance=10"], "rim.distance = 10: Input should be less than or equal to 5"),
     (["--set", "solver.maxiter=0"], "solver.maxiter = 0: Input should be greater than or equal"),
     (["--set", "solver.backend=magma"], "solver.backend = 'magma': Input should be 'auto'"),
+    (["--set", "solver.factor_precision=half"],
+     "solver.factor_precision = 'half': Input should be 'single' or 'double'"),
     (["--set", "start.width=0"], "start.width = 0: Input should be greater than 0"),
     (["--set", "rim.strength=big"], "rim.strength = 'big': Input should be a valid number"),
     (["--set", "sheet.spacing=-1"], "sheet.spacing = -1: Input should be greater than 0"),

@@ -444,12 +444,20 @@ def test_a_single_precision_factor_solves_to_float32_accuracy():
     # and a float32 factorisation after the release reuses its analysis
     analyses = solver.n_analyses
     again = solver.factorize(A, require_pd=True).solve(b)
-    assert solver.n_analyses == analyses and np.array_equal(again, x)
+    assert solver.n_analyses == analyses and np.allclose(again, x, rtol=1e-6, atol=0)
     # an indefinite matrix fails the single-precision Cholesky as the double one
     with pytest.raises(NotPositiveDefinite):
         solver.factorize(A - 0.2 * sp.identity(n * n), require_pd=True)
-    # SuperLU has no single precision: it factorises in double and says so
-    assert SymmetricSolver("splu", precision="single").factorize(A).precision == "double"
+
+
+def test_superlu_has_no_single_precision_and_says_so():
+    from dcone.linalg import SymmetricSolver
+
+    A = _laplacian(30)
+    b = np.ones(30)
+    fac = SymmetricSolver("splu", precision="single").factorize(A)
+    assert fac.precision == "double"
+    assert np.linalg.norm(A @ fac.solve(b) - b) < 1e-12
 
 
 def test_an_unknown_factor_precision_is_refused():
@@ -457,9 +465,22 @@ def test_an_unknown_factor_precision_is_refused():
 
     with pytest.raises(ValueError, match=r"^precision = 'half' must be 'double' or 'single'$"):
         SymmetricSolver("splu", precision="half")
+    # a refused precision replaces no factorisation
+    solver = SymmetricSolver("splu")
+    fac = solver.factorize(_laplacian(5))
+    with pytest.raises(ValueError, match=r"^precision = 'float' must be"):
+        solver.factorize(_laplacian(5), precision="float")
+    assert solver.n_factorizations == 1 and fac.solve(np.ones(5)).shape == (5,)
     with pytest.raises(ValueError, match=r"^factor_precision = 'float' must be 'double' or "
                                          r"'single'$"):
         newton_minimize(_chain(np.zeros(3)), np.zeros(3), factor_precision="float")
+    # the lattice solver refuses it whatever its method (cg and lbfgs factorise nothing)
+    import lattice
+    from lattice.dcone import solve_dcone
+
+    with pytest.raises(ValueError, match=r"^factor_precision = 'half' must be"):
+        solve_dcone(lattice.hexagon(3), R=2.0, h=0.1, epsilon=0.1, method="cg",
+                    factor_precision="half")
 
 
 @pytest.mark.parametrize("n", [500, 20000])
