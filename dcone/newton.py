@@ -99,8 +99,8 @@ def _refined_step(H, mu, g, p, fac):
     the chord steps after it take up the rest) or MAX_REFINE corrections were
     made or the residual stopped falling. The float32 factor's relative error
     is ~6e-8 cond(H + mu I), but its residual stays small: the paper lattice's
-    steps had 2e-7 ... 3e-2 ||g|| even at mu = 1e-10 of the diagonal, so a step
-    is usually taken as it is. The step is a descent direction either way (the
+    steps had 2e-7 ... 2.5e-2 ||g|| even at mu = 1.6e-10 of the diagonal, so a
+    step is usually taken as it is. The step is a descent direction either way (the
     float32 factor is that of a positive definite matrix).
 
     Returns ``(p, corrections, ok)``.
