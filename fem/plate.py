@@ -496,7 +496,13 @@ class FvKPlate:
 # 35 -> 26 factorisations, the default mesh 3, 84 -> 79 and 90 -> 83 (132.6 ->
 # 108.6 s), the small scene 42 -> 39 and 48 -> 44, each the same state; mesh 4
 # slides on to a lower state (-6.7e-5 relative, fold axis 9.2 against 6.9
-# degrees) in 61 instead of 29 steps.
+# degrees) in 61 instead of 29 steps. Session 13: every plate starts there, for
+# the tilt modes too -- a sheet off its rim with a free bending edge and a held
+# centre tilts freely about it: the pushed-down rim test took 33 double-
+# precision Newton steps from the unshifted tangent (a round-off pivot, a step
+# along the tilt into the rim, backtracked to 1/32) and 1 from 1e-14. (In
+# single precision a shift this small is below float32's resolution of the
+# diagonal; the matrix's rounding does the same.)
 ROTATION_SHIFT = 1e-14
 
 # Chord steps per Newton step (``newton_minimize(max_chord=...)``) where the
@@ -564,7 +570,7 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,
                           max_chord=max_chord, gtol_floor=floor,
-                          first_shift=ROTATION_SHIFT if plate.has_rotation_mode else 0.0,
+                          first_shift=ROTATION_SHIFT,
                           factor_precision=factor_precision)
     x[plate.free] = res.x
     res.x = x

@@ -74,12 +74,15 @@ def test_rim_penalty_is_unilateral():
     up = solve_plate(mesh, PlateModel(**base, deflection=0.01))
     w_rim = up.x[up.plate.w_nodal[np.unique(mesh.rim_edges)]]
     assert up.success and w_rim.max() < 1e-6 and up.reaction > 0
-    # pushed down: the sheet leaves the rim, no rim force, no energy -- up to
+    # pushed down: the sheet leaves the rim and tilts freely about its held
+    # centre (zero modes: the shift search starts at ROTATION_SHIFT; unshifted,
+    # double precision took 33 Newton steps here, 1 from it, measured). No rim
+    # force, no energy -- up to
     # round-off: a rigid tilt about a rim point is free, and a rim node left at
     # w ~ 4e-16 (measured) costs 1e6 x (4e-16)^2 ~ 1e-25 (measured 6e-28) -- and
     # no push force, to the solve's tolerance: the free sheet balances the push
     # by its residual forces, each within gtol (measured: 2.8e-9 with float32
-    # factors, 3 Newton steps to gtol = 2.8e-9; 1.1e-11 in double, 33 steps)
+    # factors, 3 Newton steps to gtol = 2.8e-9; 3.0e-9 in double, 1 step)
     down = solve_plate(mesh, PlateModel(**base, deflection=-0.01))
     assert down.energy["rim"] < 1e-20
     assert abs(down.reaction) < 2 * default_gtol(down.plate, down.plate.initial())
@@ -297,8 +300,9 @@ def test_full_sheet_rotation_is_an_exact_zero_mode_and_the_search_starts_above_i
     monkeypatch.setattr(dcone.newton, "newton_minimize", spy)
     solve_plate(mesh, model, plate=plate, maxiter=2)
     assert seen["first_shift"] == ROTATION_SHIFT
+    # and without it too (since session 13): a plate off its rim has tilt modes
     solve_plate(mesh, immovable.model, plate=immovable, maxiter=2)
-    assert seen["first_shift"] == 0.0
+    assert seen["first_shift"] == ROTATION_SHIFT
 
 
 def test_chord_steps_where_the_fold_slides_on_a_large_plate(monkeypatch):
