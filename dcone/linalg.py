@@ -193,8 +193,10 @@ class SymmetricSolver:
     backend : {"auto", "pardiso", "cholmod", "splu"}
     precision : {"double", "single"}
         Default precision of :meth:`factorize`'s factors. "single" is PARDISO's
-        float32 factorisation (module docstring); the other backends factorise
-        in double precision whatever is asked (see ``Factorization.precision``).
+        float32 factorisation (module docstring); a matrix with entries beyond
+        float32's range (3.4e38), and every matrix on the other backends, is
+        factorised in double precision whatever is asked (see
+        ``Factorization.precision``).
         One PARDISO workspace per matrix type and precision.
     """
 
@@ -304,6 +306,14 @@ class SymmetricSolver:
         # indefinite matrix, ~1/3 cheaper than the LDL^T), else the symmetric-
         # indefinite LDL^T with its inertia (mtype -2); one workspace each
         mtype = 2 if require_pd else -2
+        if single:
+            with np.errstate(over="ignore"):
+                data = upper.data.astype(np.float32)
+            # entries beyond float32's range (3.4e38): this one in double, and
+            # the Factorization says so
+            single = bool(np.all(np.isfinite(data)) or not np.all(np.isfinite(upper.data)))
+            if single:
+                upper.data = data
         key = (mtype, single)
         solver = self._solvers.get(key)
         if solver is None:

@@ -318,13 +318,16 @@ def newton_minimize(
         ``gradient_norm``, ``factorization`` (the last Newton step's, or the
         one given; for the next problem's ``factorization``),
         ``lowest_eigenvalues`` (or None), ``escapes``, ``backend``,
-        ``factor_precision`` (the one in use at the end), ``nrefine``
+        ``factor_precision`` (the last Newton factorisation's: "double" after
+        a fallback, on a backend other than PARDISO, or for a matrix with
+        entries beyond float32's range; the one asked if none), ``nrefine``
         (refinement corrections of single-precision Newton steps).
     """
     check_precision(factor_precision, "factor_precision")
     x = np.array(x0, dtype=float)
     n = x.size
     nfev = njev = nhev = nfact = nchord = nslide = nrefine = 0
+    used_precision = None  # the last Newton factorisation's
     p_prev = None
     escapes = 0
     stalled = 0  # escapes since the last saddle found lower than the one before
@@ -443,10 +446,11 @@ def newton_minimize(
                                                   factor_precision)
                 nfact += attempts
                 if fac is None:
-                    if factor_precision == "single":  # e.g. entries beyond float32's range
+                    if factor_precision == "single":  # no float32 Cholesky at any shift
                         factor_precision, mu = "double", mu_start
                         continue
                     break
+                used_precision = fac.precision
                 p = -fac.solve(g)
                 if fac.precision != "single":
                     break
@@ -583,7 +587,7 @@ def newton_minimize(
         escapes=escapes,
         backend=fac_backend,
         factorization=fac,
-        factor_precision=factor_precision,
+        factor_precision=used_precision or factor_precision,
         nrefine=nrefine,
     )
 

@@ -450,6 +450,35 @@ def test_a_single_precision_factor_solves_to_float32_accuracy():
         solver.factorize(A - 0.2 * sp.identity(n * n), require_pd=True)
 
 
+def test_entries_beyond_float32_range_are_factorised_in_double():
+    # 1e39 x the 1-D Laplacian: float32 would make it inf. The factorisation is
+    # then done in double and says so, and Newton takes it as a double step:
+    # one factorisation, not a shift search up to 1e12 of the diagonal (which a
+    # failing float32 Cholesky would climb: 19 factorisations, measured)
+    pytest.importorskip("pypardiso")
+    import warnings
+
+    from dcone.linalg import SymmetricSolver
+
+    n = 50
+    A, b = 1e39 * _laplacian(n), 1e39 * np.ones(n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning from the cast either
+        assert SymmetricSolver("pardiso", precision="single").factorize(
+            A, require_pd=True).precision == "double"
+
+        def quadratic(x, order=1):
+            Ax = A @ x
+            f, g = 0.5 * x @ Ax - b @ x, Ax - b
+            return (f, g) if order < 2 else (f, g, A)
+
+        res = newton_minimize(quadratic, np.zeros(n), gtol=1e28, eig_check=False,
+                              backend="pardiso", factor_precision="single")
+    assert res.success and res.nfact == 1 and res.factor_precision == "double"
+    i = np.arange(1, n + 1)
+    assert np.allclose(res.x, i * (n + 1 - i) / 2, rtol=1e-12)
+
+
 def test_superlu_has_no_single_precision_and_says_so():
     from dcone.linalg import SymmetricSolver
 
