@@ -170,6 +170,14 @@ def _pardiso_call(solver, phase: int, A: sp.csr_matrix, b: np.ndarray) -> np.nda
     return x
 
 
+def _power_of_two_scale(a: np.ndarray, base: float = 2.0) -> float:
+    """base^-round(log_base max |a|), a power of two for base 2 or 4: exact."""
+    amax = float(np.max(np.abs(a), initial=0.0))
+    if not (amax > 0 and np.isfinite(amax)):
+        return 1.0
+    return float(base ** -np.round(np.log(amax) / np.log(base)))
+
+
 def _real(single: bool):
     """The floating-point type of a PARDISO workspace's arrays."""
     return np.float32 if single else np.float64
@@ -193,9 +201,9 @@ class SymmetricSolver:
     backend : {"auto", "pardiso", "cholmod", "splu"}
     precision : {"double", "single"}
         Default precision of :meth:`factorize`'s factors. "single" is PARDISO's
-        float32 factorisation (module docstring); a matrix with entries beyond
-        float32's range (3.4e38), and every matrix on the other backends, is
-        factorised in double precision whatever is asked (see
+        float32 factorisation (module docstring) of the matrix scaled by a
+        power of two (any matrix of finite entries fits float32's range); the
+        other backends factorise in double precision whatever is asked (see
         ``Factorization.precision``).
         One PARDISO workspace per matrix type and precision.
     """
@@ -306,14 +314,14 @@ class SymmetricSolver:
         # indefinite matrix, ~1/3 cheaper than the LDL^T), else the symmetric-
         # indefinite LDL^T with its inertia (mtype -2); one workspace each
         mtype = 2 if require_pd else -2
+        # float32 holds 1e-38 ... 3.4e38: the matrix is scaled by the power of four
+        # nearest 1 / max |A| (its Cholesky factor then by a power of two: the
+        # same float32 mantissas, the same factor wherever the unscaled matrix
+        # was in range), and each right-hand side by a power of two, so that
+        # neither overflows nor underflows
+        scale = _power_of_two_scale(upper.data, 4.0) if single else 1.0
         if single:
-            with np.errstate(over="ignore"):
-                data = upper.data.astype(np.float32)
-            # entries beyond float32's range (3.4e38): this one in double, and
-            # the Factorization says so
-            single = bool(np.all(np.isfinite(data)) or not np.all(np.isfinite(upper.data)))
-            if single:
-                upper.data = data
+            upper.data = (upper.data * scale).astype(np.float32)
         key = (mtype, single)
         solver = self._solvers.get(key)
         if solver is None:
@@ -365,8 +373,13 @@ class SymmetricSolver:
         def solve(b, solver=solver, upper=upper, token=token):
             if token != self.n_factorizations:
                 raise RuntimeError("this factorisation was replaced by a later one")
-            rhs = np.asfortranarray(b.reshape(n, -1), dtype=dtype)
-            return _pardiso_call(solver, 33, upper, rhs).astype(float).reshape(b.shape)
+            rhs = b.reshape(n, -1)
+            if not single:
+                return _pardiso_call(solver, 33, upper, np.asfortranarray(rhs)).reshape(b.shape)
+            # (scale A) y = s b: x = y scale / s
+            s = _power_of_two_scale(rhs)
+            y = _pardiso_call(solver, 33, upper, np.asfortranarray(rhs * s, dtype=np.float32))
+            return (y.astype(float) * (scale / s)).reshape(b.shape)
 
         return Factorization("pardiso", solve, n_pos, n_neg,
                              "single" if single else "double")

@@ -318,16 +318,15 @@ def newton_minimize(
         ``gradient_norm``, ``factorization`` (the last Newton step's, or the
         one given; for the next problem's ``factorization``),
         ``lowest_eigenvalues`` (or None), ``escapes``, ``backend``,
-        ``factor_precision`` (the last Newton factorisation's: "double" after
-        a fallback, on a backend other than PARDISO, or for a matrix with
-        entries beyond float32's range; the one asked if none), ``nrefine``
+        ``factor_precision`` (the mode at the end: the one asked, or "double"
+        after a fallback; each factorisation's own is its ``precision``),
+        ``nrefine``
         (refinement corrections of single-precision Newton steps).
     """
     check_precision(factor_precision, "factor_precision")
     x = np.array(x0, dtype=float)
     n = x.size
     nfev = njev = nhev = nfact = nchord = nslide = nrefine = 0
-    used_precision = None  # the last Newton factorisation's
     p_prev = None
     escapes = 0
     stalled = 0  # escapes since the last saddle found lower than the one before
@@ -450,7 +449,6 @@ def newton_minimize(
                         factor_precision, mu = "double", mu_start
                         continue
                     break
-                used_precision = fac.precision
                 p = -fac.solve(g)
                 if fac.precision != "single":
                     break
@@ -587,7 +585,7 @@ def newton_minimize(
         escapes=escapes,
         backend=fac_backend,
         factorization=fac,
-        factor_precision=used_precision or factor_precision,
+        factor_precision=factor_precision,
         nrefine=nrefine,
     )
 

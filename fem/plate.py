@@ -488,7 +488,8 @@ class FvKPlate:
 
 
 # First shift of the Newton search (relative to the tangent's largest diagonal
-# entry) on a plate with the in-plane rotation's exact zero mode: there an
+# entry), for the plate's zero modes -- first found for the in-plane rotation's
+# (a full sheet with a free in-plane edge; the tilts below): there an
 # unshifted Cholesky fails or succeeds on round-off (~eps ||K||, 2e-16 of the
 # diagonal), and each failure costs a factorisation; 1e-14 is ~50x that and
 # ~1/100 of the d-cone's soft modes (7e-9 absolute, 3e-12 of the diagonal at

@@ -258,9 +258,10 @@ def test_a_load_step_shares_the_plate_and_equals_a_fresh_one(push):
 def test_full_sheet_rotation_is_an_exact_zero_mode_and_the_search_starts_above_it(monkeypatch):
     # u -> u + theta (-y, x) leaves the FvK energy unchanged (sym grad of it is
     # zero, w is untouched), so K r = 0 at any state on a full sheet with a free
-    # in-plane edge; solve_plate then starts its shift search at ROTATION_SHIFT,
-    # not at the unshifted tangent that fails or succeeds on round-off. The
-    # mirror half and an immovable edge have no such mode.
+    # in-plane edge; solve_plate starts its shift search at ROTATION_SHIFT, not
+    # at the unshifted tangent that fails or succeeds on round-off. The mirror
+    # half and an immovable edge have no such mode, but a plate off its rim
+    # tilts freely about a held centre, so every plate starts there.
     from dataclasses import replace
 
     import dcone.newton

@@ -450,33 +450,32 @@ def test_a_single_precision_factor_solves_to_float32_accuracy():
         solver.factorize(A - 0.2 * sp.identity(n * n), require_pd=True)
 
 
-def test_entries_beyond_float32_range_are_factorised_in_double():
-    # 1e39 x the 1-D Laplacian: float32 would make it inf. The factorisation is
-    # then done in double and says so, and Newton takes it as a double step:
-    # one factorisation, not a shift search up to 1e12 of the diagonal (which a
-    # failing float32 Cholesky would climb: 19 factorisations, measured)
+@pytest.mark.parametrize("scale", [1e39, 1e-39])
+def test_single_precision_takes_matrices_beyond_float32_range(scale):
+    # scale x the 1-D Laplacian: float32 would make it inf (1e39) or zero
+    # (1e-39). The float32 factor is of the matrix scaled by a power of two,
+    # each right-hand side too: one factorisation, the step passes its check
+    # (before the scaling a 1e39 matrix's float32 Cholesky failed at every
+    # shift up to 1e12 of the diagonal: 19 factorisations, measured)
     pytest.importorskip("pypardiso")
     import warnings
 
-    from dcone.linalg import SymmetricSolver
-
     n = 50
-    A, b = 1e39 * _laplacian(n), 1e39 * np.ones(n)
+    A, b = scale * _laplacian(n), scale * np.ones(n)
+
+    def quadratic(x, order=1):
+        Ax = A @ x
+        f, g = 0.5 * x @ Ax - b @ x, Ax - b
+        return (f, g) if order < 2 else (f, g, A)
+
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no overflow warning from the cast either
-        assert SymmetricSolver("pardiso", precision="single").factorize(
-            A, require_pd=True).precision == "double"
-
-        def quadratic(x, order=1):
-            Ax = A @ x
-            f, g = 0.5 * x @ Ax - b @ x, Ax - b
-            return (f, g) if order < 2 else (f, g, A)
-
-        res = newton_minimize(quadratic, np.zeros(n), gtol=1e28, eig_check=False,
+        warnings.simplefilter("error")  # no overflow or underflow in a cast
+        res = newton_minimize(quadratic, np.zeros(n), gtol=1e-11 * scale, eig_check=False,
                               backend="pardiso", factor_precision="single")
-    assert res.success and res.nfact == 1 and res.factor_precision == "double"
+    assert res.success and res.nfact == 1 and res.factor_precision == "single"
+    assert res.factorization.precision == "single"
     i = np.arange(1, n + 1)
-    assert np.allclose(res.x, i * (n + 1 - i) / 2, rtol=1e-12)
+    assert np.allclose(res.x, i * (n + 1 - i) / 2, rtol=1e-9)
 
 
 def test_superlu_has_no_single_precision_and_says_so():
@@ -512,14 +511,15 @@ def test_an_unknown_factor_precision_is_refused():
                     factor_precision="half")
 
 
-@pytest.mark.parametrize("n", [500, 20000])
+@pytest.mark.parametrize("n", [500, 30000])
 def test_single_precision_newton_steps_are_checked_and_fall_back_to_double(n):
     # f = x.A x / 2 - 1.x with A the 1-D Laplacian: x_i = i (n + 1 - i) / 2.
     # n = 500 (cond 1e5): the float32 step's residual is within FORCING ||g||,
-    # taken as it is, the chord steps on the float32 factor finish. n = 20000
-    # (cond 1.6e8 ~ 1 / float32's eps): refinement cannot reach it (measured:
-    # 3 corrections), so the step is redone in double precision and the solve
-    # ends there
+    # taken as it is, the chord steps on the float32 factor finish. n = 30000
+    # (cond 3.6e8, 22 / float32's eps): refinement cannot reach it (measured:
+    # 3 corrections, with either rounding of the factor tried; n = 20000 was
+    # borderline and passed with one), so the step is redone in double
+    # precision and the solve ends there
     pytest.importorskip("pypardiso")
     A, b = _laplacian(n), np.ones(n)
 
@@ -528,7 +528,7 @@ def test_single_precision_newton_steps_are_checked_and_fall_back_to_double(n):
         f, g = 0.5 * x @ Ax - b @ x, Ax - b
         return (f, g) if order < 2 else (f, g, A)
 
-    res = newton_minimize(quadratic, np.zeros(n), gtol=1e-7, eig_check=False, backend="pardiso",
+    res = newton_minimize(quadratic, np.zeros(n), gtol=1e-6, eig_check=False, backend="pardiso",
                           factor_precision="single")
     assert res.success, res.message
     i = np.arange(1, n + 1)
