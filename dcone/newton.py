@@ -449,15 +449,22 @@ def newton_minimize(
                         factor_precision, mu = "double", mu_start
                         continue
                     break
-                p = -fac.solve(g)
-                if fac.precision != "single":
+                single = fac.precision == "single"
+                try:
+                    p = -fac.solve(g)
+                except SingularFactorization:
+                    if not single:
+                        raise
+                    p = None  # a non-finite float32 solve
+                if not single:
                     break
-                p, corrections, ok = _refined_step(H, mu, g, p, fac)
-                nrefine += corrections
-                if ok:
-                    break
-                factor_precision = "double"  # from here on: too ill-conditioned
-                grow = 4.0
+                if p is not None:
+                    p, corrections, ok = _refined_step(H, mu, g, p, fac)
+                    nrefine += corrections
+                    if ok:
+                        break
+                # from here on in double: too ill-conditioned for float32
+                factor_precision, grow = "double", 4.0
         except SingularFactorization as exc:
             status, detail = 4, f" at iteration {it}: {exc}"
             break

@@ -478,6 +478,36 @@ def test_single_precision_takes_matrices_beyond_float32_range(scale):
     assert np.allclose(res.x, i * (n + 1 - i) / 2, rtol=1e-9)
 
 
+def test_a_non_finite_single_precision_solve_falls_back_to_double(monkeypatch):
+    # a float32 solve that comes out non-finite (refused by Factorization.solve)
+    # is a failed step: redone in double, the solve goes on there
+    pytest.importorskip("pypardiso")
+    from dcone.linalg import Factorization, SymmetricSolver
+
+    real = SymmetricSolver.factorize
+
+    def factorize(self, A, require_pd=False, shift=0.0, precision=None):
+        fac = real(self, A, require_pd, shift, precision)
+        if fac.precision == "single":
+            fac._solve = lambda b: np.full_like(b, np.nan)
+        return fac
+
+    monkeypatch.setattr(SymmetricSolver, "factorize", factorize)
+    A, b = _laplacian(40), np.ones(40)
+
+    def quadratic(x, order=1):
+        Ax = A @ x
+        f, g = 0.5 * x @ Ax - b @ x, Ax - b
+        return (f, g) if order < 2 else (f, g, A)
+
+    res = newton_minimize(quadratic, np.zeros(40), gtol=1e-10, eig_check=False,
+                          backend="pardiso", factor_precision="single")
+    assert res.success and res.factor_precision == "double" and res.nfact == 2
+    assert isinstance(res.factorization, Factorization)
+    i = np.arange(1, 41)
+    assert np.allclose(res.x, i * (41 - i) / 2, rtol=1e-12)
+
+
 def test_superlu_has_no_single_precision_and_says_so():
     from dcone.linalg import SymmetricSolver
 
