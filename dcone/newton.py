@@ -298,7 +298,8 @@ def newton_minimize(
         residual of FORCING ||g|| (:func:`_refined_step`); where that fails
         (cond(H + mu I) near 1 / 6e-8) the minimiser goes on in double precision
         for the rest of the call (``factor_precision`` in the result says which
-        it ended in), as it does when no shift gives a float32 Cholesky at all.
+        it ended in), as it does when no shift gives a float32 Cholesky at all
+        or a float32 solve comes out non-finite.
         The minimum check, and the raised-shift LDL^T of a step that could not
         descend, are always double precision. A shift below float32's
         resolution of a diagonal entry (~6e-8 of it: ``first_shift`` 1e-8 or
