@@ -153,7 +153,7 @@ def _pardiso_call(solver, phase: int, A: sp.csr_matrix, b: np.ndarray) -> np.nda
     if not (A.data.dtype == b.dtype == dtype):  # ctypes reads the buffers raw
         raise TypeError(f"PARDISO workspace takes {np.dtype(dtype).name} arrays, got "
                         f"{A.data.dtype.name} and {b.dtype.name}")
-    real = ctypes.POINTER(ctypes.c_float if solver.iparm[27] else ctypes.c_double)
+    real = ctypes.POINTER(np.ctypeslib.as_ctypes_type(dtype))
     x = np.zeros_like(b)
     err = ctypes.c_int32(0)
     solver._mkl_pardiso(
@@ -320,15 +320,15 @@ class SymmetricSolver:
         # was in range), and each right-hand side by a power of two, so that
         # neither overflows nor underflows
         scale = _power_of_two_scale(upper.data, 4.0) if single else 1.0
-        if single:
-            upper.data = (upper.data * scale).astype(np.float32)
+        dtype = _real(single)
+        # contiguous, in the workspace's type: ctypes reads it raw
+        upper.data = np.ascontiguousarray(upper.data * scale if single else upper.data,
+                                          dtype=dtype)
         key = (mtype, single)
         solver = self._solvers.get(key)
         if solver is None:
             solver = self._solvers[key] = _pardiso_solver(single)
             solver.set_matrix_type(mtype)
-        dtype = _real(single)
-        upper.data = np.ascontiguousarray(upper.data, dtype=dtype)  # ctypes reads it raw
         if not (upper.indptr.dtype == upper.indices.dtype == np.int32):
             upper = sp.csr_matrix((upper.data, upper.indices.astype(np.int32),
                                    upper.indptr.astype(np.int32)), shape=upper.shape)

@@ -112,10 +112,11 @@ def _refined_step(H, mu, g, p, fac):
     while res > target and done < MAX_REFINE:
         q = p - fac.solve(r)
         rq = H @ q + mu * q + g
+        rq_norm = float(np.linalg.norm(rq))
         done += 1
-        if not float(np.linalg.norm(rq)) < res:
+        if not rq_norm < res:
             break  # the factor is too inexact for this matrix
-        p, r, res = q, rq, float(np.linalg.norm(rq))
+        p, r, res = q, rq, rq_norm
     return p, done, res <= target
 
 
@@ -341,7 +342,7 @@ def newton_minimize(
     f = np.nan
     g = np.full(n, np.nan)
     if solver is None:
-        solver = SymmetricSolver(backend, precision=factor_precision)
+        solver = SymmetricSolver(backend)  # every factorisation names its precision
     fac = factorization
     chorded = False  # the chord steps on ``factorization`` reached gtol
     if fac is not None:

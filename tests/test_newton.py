@@ -415,6 +415,16 @@ def _laplacian(n):
     return sp.diags([-one[1:], 2 * one, -one[1:]], [-1, 0, 1], format="csr")
 
 
+def _quadratic(A, b):
+    """``fun(x, order)`` of f = x.A x / 2 - b.x."""
+    def fun(x, order=1):
+        Ax = A @ x
+        f, g = 0.5 * x @ Ax - b @ x, Ax - b
+        return (f, g) if order < 2 else (f, g, A)
+
+    return fun
+
+
 def test_a_single_precision_factor_solves_to_float32_accuracy():
     pytest.importorskip("pypardiso")
     from dcone.linalg import NotPositiveDefinite, SymmetricSolver
@@ -463,11 +473,7 @@ def test_single_precision_takes_matrices_beyond_float32_range(scale):
     n = 50
     A, b = scale * _laplacian(n), scale * np.ones(n)
 
-    def quadratic(x, order=1):
-        Ax = A @ x
-        f, g = 0.5 * x @ Ax - b @ x, Ax - b
-        return (f, g) if order < 2 else (f, g, A)
-
+    quadratic = _quadratic(A, b)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no overflow or underflow in a cast
         res = newton_minimize(quadratic, np.zeros(n), gtol=1e-11 * scale, eig_check=False,
@@ -495,11 +501,7 @@ def test_a_non_finite_single_precision_solve_falls_back_to_double(monkeypatch):
     monkeypatch.setattr(SymmetricSolver, "factorize", factorize)
     A, b = _laplacian(40), np.ones(40)
 
-    def quadratic(x, order=1):
-        Ax = A @ x
-        f, g = 0.5 * x @ Ax - b @ x, Ax - b
-        return (f, g) if order < 2 else (f, g, A)
-
+    quadratic = _quadratic(A, b)
     res = newton_minimize(quadratic, np.zeros(40), gtol=1e-10, eig_check=False,
                           backend="pardiso", factor_precision="single")
     assert res.success and res.factor_precision == "double" and res.nfact == 2
@@ -553,11 +555,7 @@ def test_single_precision_newton_steps_are_checked_and_fall_back_to_double(n):
     pytest.importorskip("pypardiso")
     A, b = _laplacian(n), np.ones(n)
 
-    def quadratic(x, order=1):
-        Ax = A @ x
-        f, g = 0.5 * x @ Ax - b @ x, Ax - b
-        return (f, g) if order < 2 else (f, g, A)
-
+    quadratic = _quadratic(A, b)
     res = newton_minimize(quadratic, np.zeros(n), gtol=1e-6, eig_check=False, backend="pardiso",
                           factor_precision="single")
     assert res.success, res.message
