@@ -229,10 +229,13 @@ class SymmetricSolver:
         self.n_factorizations = 0
 
     def factorize(self, A: sp.spmatrix, require_pd: bool = False,
-                  shift: float = 0.0, precision: str | None = None) -> Factorization:
-        """Factorise ``A + shift I`` (A symmetric, both triangles stored).
+                  shift: float | np.ndarray = 0.0, precision: str | None = None
+                  ) -> Factorization:
+        """Factorise ``A + diag(shift)`` (A symmetric, both triangles stored).
 
-        ``precision`` overrides the workspace's default for this factorisation.
+        ``shift`` is a number (``A + shift I``) or an (n,) array of diagonal
+        shifts. ``precision`` overrides the workspace's default for this
+        factorisation.
 
         Raises
         ------
@@ -249,8 +252,8 @@ class SymmetricSolver:
         if self.backend == "pardiso":
             single = (precision or self.precision) == "single"
             return self._factorize_pardiso(self._upper(A, shift), n, require_pd, single)
-        if shift:
-            A = A + shift * sp.eye(n, format="csr")
+        if np.any(shift):
+            A = A + _shift_matrix(shift, n)
         if self.backend == "cholmod":
             from cholespy import CholeskySolverD, MatrixType
 
@@ -311,11 +314,11 @@ class SymmetricSolver:
                                    indices, diag if has_diag else None)
         _, _, keep, indptr, indices, diag = c
         if diag is None:  # a structurally missing diagonal entry: the slow way
-            upper = sp.triu(A + shift * sp.eye(A.shape[0], format="csr"), format="csr")
+            upper = sp.triu(A + _shift_matrix(shift, A.shape[0]), format="csr")
             upper.sort_indices()
             return upper
         data = A.data[keep].astype(float, copy=False)  # a new array: the selection's
-        if shift:
+        if np.any(shift):
             data[diag] += shift
         return sp.csr_matrix((data, indices, indptr), shape=A.shape)
 
@@ -489,12 +492,14 @@ def lowest_eigenvalues(
 
 
 def definite_factorization(A: sp.spmatrix, shift: float, solver: SymmetricSolver,
-                           max_shift: float = 1e12) -> tuple[Factorization, float]:
-    """The double-precision Cholesky factor of ``A + s I`` at the first ``s`` of
+                           max_shift: float = 1e12, weights: np.ndarray | None = None
+                           ) -> tuple[Factorization, float]:
+    """The double-precision Cholesky factor of ``A + s M`` at the first ``s`` of
     ``shift, 4 shift, 16 shift, ...`` that is positive definite, and ``s``
     (:func:`lowest_eigenvalues`' first half: a caller that lets go of ``A``
     once it is factorised -- the Newton minimiser's check -- holds only the
-    factor through the Lanczos iteration).
+    factor through the Lanczos iteration). M is the identity, or diag(``weights``)
+    (n,) positive.
 
     Raises
     ------
@@ -506,7 +511,8 @@ def definite_factorization(A: sp.spmatrix, shift: float, solver: SymmetricSolver
         try:
             # double precision whatever the workspace's default: shift-invert
             # Lanczos needs the inverse to ~tol, not to a float32 factor's error
-            return solver.factorize(A, require_pd=True, shift=s, precision="double"), s
+            shifts = s if weights is None else s * weights
+            return solver.factorize(A, require_pd=True, shift=shifts, precision="double"), s
         except NotPositiveDefinite:
             s *= 4.0
         if s > max_shift:
@@ -514,26 +520,40 @@ def definite_factorization(A: sp.spmatrix, shift: float, solver: SymmetricSolver
 
 
 def shift_invert_eigenvalues(fac: Factorization, n: int, s: float, k: int = 4,
-                             shift: float = 1e-8, tol: float = 1e-6):
-    """The ``k`` eigenvalues nearest ``-s`` of the n x n matrix factorised (with
+                             shift: float = 1e-8, tol: float = 1e-6,
+                             weights: np.ndarray | None = None):
+    """The ``k`` eigenvalues nearest ``-s`` of the n x n matrix A factorised (with
     its shift ``s``) in ``fac``: shift-invert Lanczos (:func:`lowest_eigenvalues`'
     second half; ``shift`` the first shift tried, which sets the accuracy).
+
+    With ``weights`` (n,) positive, of the generalised problem A v = lambda M v,
+    M = diag(weights), ``fac`` being that of A + s M
+    (:func:`definite_factorization` with the same ``weights``): eigenvalues
+    relative to M, whose signs are A's (Sylvester's law of inertia), and
+    eigenvectors M-orthonormal.
 
     Returns ``(values (k,) ascending, vectors (n, k))``.
     """
     k = min(k, n - 1)
     op = spla.LinearOperator((n, n), matvec=fac.solve, dtype=float)
+    M = None if weights is None else spla.LinearOperator(
+        (n, n), matvec=lambda x: weights * np.ravel(x), dtype=float)
     # the matrix itself is not needed: in shift-invert mode ARPACK applies only
     # the inverse (``OPinv``); this operator gives eigsh its shape and type
     shape_only = spla.LinearOperator((n, n), matvec=_not_applied, dtype=float)
     # a seeded start vector: ARPACK's own is drawn from OS entropy, which made the
     # eigenvalues' last digits, and so a saddle escape's path, differ run to run
     v0 = np.random.default_rng(0).standard_normal(n)
-    vals, vecs = spla.eigsh(shape_only, k=k, sigma=-s, which="LM", OPinv=op,
+    vals, vecs = spla.eigsh(shape_only, k=k, M=M, sigma=-s, which="LM", OPinv=op,
                             tol=max(tol * shift / s, np.finfo(float).eps),
                             ncv=min(n, max(2 * k + 4, 12)), v0=v0)
     order = np.argsort(vals)
     return vals[order], vecs[:, order]
+
+
+def _shift_matrix(shift, n: int) -> sp.csr_matrix:
+    """diag(shift) as a sparse matrix: ``shift`` a number or an (n,) array."""
+    return sp.diags(np.broadcast_to(np.asarray(shift, dtype=float), (n,)), format="csr")
 
 
 def _not_applied(x):

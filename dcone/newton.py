@@ -133,6 +133,15 @@ class NewtonOptions:
         (the lattice d-cone: 1e-8, its rigid rotation about the axis): there an
         unshifted Cholesky succeeds or fails on round-off alone, and a failed
         attempt costs a full factorisation.
+    shift_scaling : {"identity", "diagonal"}
+        What a shift mu adds: mu I ("identity"), or mu W with W = diag(|H_ii|) /
+        max |H_ii| ("diagonal": a Levenberg-Marquardt shift scaled per unknown,
+        Moré 1978), for unknowns of different units -- an Argyris plate's
+        values, slopes and second derivatives, whose diagonal entries span
+        ~1e17 on a graded mesh, where mu I swamps the small ones and turns the
+        step into a steepest-descent step along them. The minimum check then
+        solves H v = lambda W v: the same signs (Sylvester's law of inertia),
+        eigenvalues and ``eig_tol`` relative to each unknown's own stiffness.
     factor_precision : {"double", "single"}
         Precision of the Newton steps' factorisations (and so of the chord
         steps' solves). "single": float32 PARDISO (half the factor's memory
@@ -164,10 +173,14 @@ class NewtonOptions:
     gtol_floor: float = 0.0
     slide: bool = True
     first_shift: float = 0.0
+    shift_scaling: Literal["identity", "diagonal"] = "identity"
     factor_precision: Literal["double", "single"] = "double"
 
     def __post_init__(self):
         check_precision(self.factor_precision, "factor_precision")
+        if self.shift_scaling not in ("identity", "diagonal"):
+            raise ValueError(f"shift_scaling = {self.shift_scaling!r} must be "
+                             f"'identity' or 'diagonal'")
 
 
 _OPTION_NAMES = frozenset(field.name for field in dataclasses.fields(NewtonOptions))
@@ -194,8 +207,9 @@ def _evaluate(fun, x, order):
     return r, None
 
 
-def _shift_search(solver, H, mu, grow, diag_scale, precision):
-    """The first ``mu, grow mu, ...`` at which ``H + mu I`` has a Cholesky factor.
+def _shift_search(solver, H, mu, grow, diag_scale, precision, weights=None):
+    """The first ``mu, grow mu, ...`` at which ``H + mu W`` has a Cholesky factor
+    (W = diag(``weights``), or the identity).
 
     Returns ``(factorization or None, mu, attempts)``; None when no shift up to
     1e12 of the diagonal scale made it positive definite.
@@ -204,17 +218,23 @@ def _shift_search(solver, H, mu, grow, diag_scale, precision):
     while mu < 1e12 * diag_scale:
         attempts += 1
         try:
-            return solver.factorize(H, require_pd=True, shift=mu, precision=precision), \
-                mu, attempts
+            return solver.factorize(H, require_pd=True, shift=_scaled(mu, weights),
+                                    precision=precision), mu, attempts
         except (NotPositiveDefinite, SingularFactorization):
             mu = max(grow * mu, 1e-8 * diag_scale)
     return None, mu, attempts
 
 
+def _scaled(mu: float, weights):
+    """The diagonal shift mu W: a number (W = I) or an (n,) array."""
+    return mu if weights is None else mu * weights
+
+
 def _refined_step(H, mu, g, p, fac):
     """Iterative refinement of a single-precision Newton step ``p``.
 
-    The residual ``r = (H + mu I) p + g`` is formed in double precision and
+    ``mu`` is the shift, a number or an (n,) diagonal (:func:`_scaled`). The
+    residual ``r = (H + mu I) p + g`` is formed in double precision and
     corrected with the single-precision factor, ``p <- p - fac.solve(r)``, until
     ||r||_2 <= FORCING ||g||_2 (an inexact Newton step: locally linear
     convergence at rate ~FORCING where the exact step converges quadratically;
@@ -343,6 +363,7 @@ class _NewtonRun:
         self.g = np.full(self.n, np.nan)
         self.gnorm = np.nan  # ||g||_inf at the last Newton point
         self.diag_max = 0.0  # its Hessian's largest |diagonal entry|: shifts are relative to it
+        self.weights = None  # the shift's diagonal W / max (shift_scaling "diagonal"), else I
         self.gtol = opts.gtol  # raised by ``gtol_floor`` at the first Newton point
         self.precision = opts.factor_precision  # "double" after a fallback
         self.solver = SymmetricSolver(opts.backend) if solver is None else solver
@@ -413,7 +434,11 @@ class _NewtonRun:
         if not _finite(self.f, self.g):
             raise _Stop(2, f" at iteration {self.it}")
         self.gnorm = float(np.max(np.abs(self.g))) if self.n else 0.0
-        self.diag_max = float(np.max(np.abs(H.diagonal()), initial=0.0))
+        diag = np.abs(H.diagonal())
+        self.diag_max = float(np.max(diag, initial=0.0))
+        if self.opts.shift_scaling == "diagonal" and self.diag_max > 0:
+            # an unknown without stiffness of its own keeps a shift of 1e-30 of the largest
+            self.weights = np.maximum(diag / self.diag_max, 1e-30)
         if self.it == 0 and self.opts.gtol_floor > 0 and self.n:
             floor = float(np.max(abs(H) @ np.abs(self.x))) * np.finfo(float).eps
             self.gtol = max(self.gtol, self.opts.gtol_floor * floor)
@@ -436,9 +461,10 @@ class _NewtonRun:
         # fails on round-off
         check_shift = max(o.eig_tol, 1e-14 * self.diag_max) or 1e-8
         try:
-            fac, s = definite_factorization(hessian.pop(), check_shift, self.solver)
+            fac, s = definite_factorization(hessian.pop(), check_shift, self.solver,
+                                            weights=self.weights)
             self.eigvals, eigvecs = shift_invert_eigenvalues(fac, self.n, s, o.n_eig,
-                                                             check_shift)
+                                                             check_shift, weights=self.weights)
             del fac
         except (SingularFactorization, np.linalg.LinAlgError, RuntimeError) as exc:
             raise _Stop(4, f" in the eigenvalue check: {exc}") from exc
@@ -478,7 +504,7 @@ class _NewtonRun:
         try:
             while True:
                 self.fac, mu, attempts = _shift_search(self.solver, H, mu, grow, diag_scale,
-                                                       self.precision)
+                                                       self.precision, self.weights)
                 self.nfact += attempts
                 if self.fac is None:
                     if self.precision == "single":  # no float32 Cholesky at any shift
@@ -518,7 +544,8 @@ class _NewtonRun:
                 # in double: a rare path (the step could not descend), whose
                 # symmetric-indefinite factor would otherwise need its own
                 # float32 workspace, analysis and refinement check
-                self.fac = self.solver.factorize(H, require_pd=False, shift=mu,
+                self.fac = self.solver.factorize(H, require_pd=False,
+                                                 shift=_scaled(mu, self.weights),
                                                  precision="double")
                 self.nfact += 1
                 p = -self.fac.solve(self.g)
@@ -606,7 +633,7 @@ class _NewtonRun:
             p = -fac.solve(self.g)
         except SingularFactorization:
             return None  # a non-finite float32 solve
-        p, corrections, ok = _refined_step(H, mu, self.g, p, fac)
+        p, corrections, ok = _refined_step(H, _scaled(mu, self.weights), self.g, p, fac)
         self.nrefine += corrections
         return p if ok else None
 

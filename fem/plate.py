@@ -679,7 +679,7 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,
                           max_chord=max_chord, gtol_floor=floor,
-                          first_shift=ROTATION_SHIFT,
+                          first_shift=ROTATION_SHIFT, shift_scaling="diagonal",
                           factor_precision=factor_precision)
     x[plate.free] = res.x
     res.x = x

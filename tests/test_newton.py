@@ -651,3 +651,63 @@ def test_lowest_eigenvalues_are_reproducible():
     np.testing.assert_array_equal(first, lowest_eigenvalues(A, 4)[0])
     exact = 2 - 2 * np.cos(np.pi * np.arange(1, 5) / (n + 1))
     np.testing.assert_allclose(first, exact, rtol=1e-6)
+
+
+# stiffnesses spanning 1e17, as an Argyris plate's values, slopes and second
+# derivatives on a graded mesh (docs/models.md, "The plate's shift is scaled per
+# unknown")
+STIFFNESS = np.logspace(3, -14, 18)
+
+
+def _scaled_convex(x, order=1):
+    # f = sum c_i (cosh(x_i - 1) - 1): convex, minimum at x = 1, curvature c_i there
+    d = x - 1.0
+    f = float(np.sum(STIFFNESS * (np.cosh(d) - 1.0)))
+    g = STIFFNESS * np.sinh(d)
+    if order < 2:
+        return f, g
+    return f, g, sp.diags(STIFFNESS * np.cosh(d)).tocsr()
+
+
+def test_a_diagonal_shift_keeps_newton_quadratic_on_unknowns_of_many_scales():
+    # the plate's first shift (1e-14 of the largest diagonal entry) as mu I is
+    # 1e3 times the softest curvature: a steepest-descent step along it; as mu W
+    # it is 1e-14 of every unknown's own
+    x0 = np.full(STIFFNESS.size, 3.0)
+    kw = dict(gtol=1e-10 * STIFFNESS.min(), maxiter=200, first_shift=1e-14, n_eig=2,
+              max_chord=0)
+    scaled = newton_minimize(_scaled_convex, x0, shift_scaling="diagonal", **kw)
+    plain = newton_minimize(_scaled_convex, x0, **kw)
+    assert scaled.success and np.allclose(scaled.x, 1.0, atol=1e-9)
+    assert scaled.nit <= 10  # Newton from |x - 1| = 2 on cosh: ~6 steps
+    assert plain.nit > 3 * scaled.nit
+
+
+def _soft_double_well(x, order=1):
+    # a stiff unknown a and a soft one y: f = 500 a^2 + 1e-14 (y^4 / 4 - y^2 / 2),
+    # a saddle at the origin (curvature -1e-14 along y), minima at y = +-1
+    a, y = x
+    f = float(500 * a**2 + 1e-14 * (y**4 / 4 - y**2 / 2))
+    g = np.array([1e3 * a, 1e-14 * (y**3 - y)])
+    if order < 2:
+        return f, g
+    return f, g, sp.diags([1e3, 1e-14 * (3 * y**2 - 1)]).tocsr()
+
+
+def test_a_diagonal_shift_finds_a_saddle_along_a_soft_unknown():
+    x0 = np.array([1e-3, 0.0])  # g_y = 0 on the line y = 0: Newton stays on it
+    plain = newton_minimize(_soft_double_well, x0, gtol=1e-22, n_eig=1)
+    # eigenvalue -1e-14 of H lies above -eig_tol (1e-10): passed as a minimum
+    assert plain.success and plain.x[1] == 0.0 and plain.escapes == 0
+    scaled = newton_minimize(_soft_double_well, x0, gtol=1e-22, n_eig=1,
+                             shift_scaling="diagonal")
+    # relative to its own stiffness (W_yy = 1e-17) the mode is -1e3: a saddle, left
+    assert scaled.success and scaled.escapes >= 1
+    assert abs(scaled.x[1]) == pytest.approx(1.0, rel=1e-6)
+    assert scaled.lowest_eigenvalues[0] > 0
+
+
+def test_an_unknown_shift_scaling_is_refused():
+    with pytest.raises(ValueError, match="shift_scaling = 'jacobi' must be 'identity' or "
+                                         "'diagonal'"):
+        newton_minimize(quartic, np.zeros(2), shift_scaling="jacobi")
