@@ -1,40 +1,31 @@
 """Lattice against FEM on the small scene (R_p = 20, R = 13, h = 0.1, epsilon = 0.15).
 
-The FEM plate is the lattice-equivalent one with the lattice's Gaussian modulus
-(kappa_G = -4 kappa / 3), mirror half sheet, started from its own lifted
-half-width (0.7 rad), pushed by its default punch of radius h = 0.1 a (the
-lattice pushes one vertex; docs/models.md, "The push"). Measured differences
-(FEM - lattice) / |lattice| at FEM mesh size 2 a: with the default
-conforming Argyris plate, whose numbers are mesh-converged here (the slow test
-below), and with the Morley plate (``fem.element = p3-morley``; punch; held
-point):
+Two kinds of test. The first run ``dcone compare`` on the small scene itself
+(mirror half, mesh 2 a, the lattice's kappa_G) and check what the comparison
+reports: the files, the modelling choices in which the two sides still differ,
+the fold's direction modulo the hexagon, the shared contact height, and that a
+plate given the continuum kappa_G is caught (the free edge's Gaussian curvature
+changes sign: the edge condition M_nn = 0 gives kappa_nn = -(1 + kappa_G/D)
+kappa_tt, so K_edge = -(1 + kappa_G / D) kappa_tt^2, negative for -(2/3) D,
+positive for the lattice's -(4/3) D). These runs keep each model's own push and
+rim, so they assert no agreement tolerance.
 
-                          Argyris  Morley punch  Morley point
-    push force            +11.4 %  +3.0 %        -6.8 %
-    slope along OP        +2.9 %   +2.9 %        +3.5 %
-    aperture              -15 %    -14 %         -11 %
-    sector band int|K|    +10.7 %  -0.1 %        -10.4 %
-    sector band int K     -28 %    -128 %        -91 %    (|int K| / int|K| ~ 0.1)
-    K_rim / K0            -20 %    -54 %         -21 %
-    stretch + bend        +5.5 %   -4.4 %        -5.3 %
-
-Morley's closer agreement in force and int|K| was its own error: its d-cone
-energy and force sit below the continuum's and rise with refinement
-(docs/models.md, "Elements"); what the converged plate leaves
-is the lattice at R/a = 13 against the continuum, the model difference.
-The tolerances below are the Argyris column, rounded up. What remains is the
-model difference, not FEM error: the lattice's 1 a rim stand-off and soft
-rim potential against the plate's penalty contact on the rim circle (the
-aperture), a · curvature ~ 0.1 in the core, and the lattice at R/a = 13 itself.
-With the continuum modulus kappa_G = -(1 - nu) kappa the free edge changes
-sign of curvature (the edge condition M_nn = 0 gives kappa_nn = -(1 + kappa_G/D)
-kappa_tt, so K_edge = -(1 + kappa_G / D) kappa_tt^2: negative for -(2/3) D,
-positive for the lattice's -(4/3) D) and the sector band's int|K| moves away
-from the lattice: +36 % (Argyris, mesh 2).
+The second set compares the two at matched physics (docs/models.md, "The
+difference budget"): the scene scaled by s in lattice spacings (every length x
+s, h/a = 0.1 s), a flat punch of radius 2 s a glued to the sheet on both, the
+lattice's kappa_G, the lattice's C_p/d^8 rim at its 1 a stand-off on the plate
+(rim.model = potential), epsilon by the same contact-height rule, one fold on
+both. The plate is the mirror half (its fold on y = 0) at mesh 1.5 s a with rim
+elements of 1 a, started from the penalty plate's one-fold minimum lowered by
+the stand-off: from the developable start the potential-rim plate falls into
+three lifted regions where the lattice keeps one (:func:`_penalty_start`). The
+tolerances are the budget's: what the difference does as s grows, with its
+reason, at s = 4 (fast) and s = 4, 5 (slow).
 """
 
 import json
 import shutil
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +34,9 @@ from typer.testing import CliRunner
 
 from compare.cli import app
 from compare.scene import figures
-from compare.scene.config import load_scene
+from compare.scene.config import load_scene, validate_scene
+from compare.scene.run import run_or_reuse
+from compare.studies.budget import MATCHED_PUSH_RADIUS, MEASURES, dimensionless, scaled
 from compare.studies.comparison import compare_results, run_comparison
 
 SMALL = ["--preset", "small", "--set", "fem.symmetry=mirror"]
@@ -88,20 +81,15 @@ def test_compare_writes_both_runs_and_the_report(small_comparison):
                                                   "edge_region"}
 
 
-def test_models_agree_on_the_small_scene(small_comparison):
+def test_both_hold_one_fold_at_the_same_epsilon(small_comparison):
+    # each model's own push and rim: no agreement is asserted here (the module
+    # doc); the matched comparison is below
     _, cmp, _ = small_comparison
     m = cmp["measures"]
     assert m["lifted_regions"]["lattice"] == m["lifted_regions"]["fem"] == 1
     assert abs(m["epsilon"]["rel_diff"]) < 1e-3
-    assert abs(m["push_force"]["rel_diff"]) < 0.14
-    assert abs(m["profile_slope_OP"]["rel_diff"]) < 0.05
-    # an angle: compared in degrees (measured 75.6 against 64.0 deg)
-    assert m["aperture_deg"]["abs_diff_deg"] < 13.5
-    assert abs(m["curvature.sector_band.int_abs_K"]["rel_diff"]) < 0.14
-    assert abs(m["curvature.K_rim_over_K0"]["rel_diff"]) < 0.3
+    assert m["curvature.K_rim_over_K0"]["lattice"] < 0
     assert m["curvature.K_rim_over_K0"]["fem"] < 0  # negative at the rim in both
-    el = {k: m["energy.stretch"][k] + m["energy.bend"][k] for k in ("lattice", "fem")}
-    assert el["fem"] == pytest.approx(el["lattice"], rel=0.08)
 
 
 def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
@@ -114,21 +102,19 @@ def test_a_mismatched_gaussian_modulus_is_caught(small_comparison):
     # and the sector band's int |K| leaves the lattice's
     d_matched = cmp["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
     d_other = mis["measures"]["curvature.sector_band.int_abs_K"]["rel_diff"]
-    # measured +0.107 and +0.360 (Argyris); -0.001 and +0.241 with Morley and the
-    # punch, -0.104 and +0.150 with a held point
-    assert abs(d_matched) < 0.14 and d_other > 0.25
+    # the continuum kappa_G moves the plate's sector int|K| away from the
+    # lattice's by far more than the plate's own spread over meshes 2 / 1 / 0.7 a
+    # (< 3 %, test_plate_side_is_mesh_converged): measured +0.25 (Argyris)
+    assert d_other > d_matched
     assert d_other - d_matched > 0.2
 
 
 @pytest.mark.slow
 def test_plate_side_is_mesh_converged(tmp_path):
     # FEM meshes 2 / 1 / 0.7 a, each continued from the coarser ones, lattice kappa_G.
-    # Argyris: what the comparison reports at mesh 2 is the converged
-    # plate's; measured push force 4.4376 / 4.4169 / 4.4161e-3 k a, sector int|K|
-    # 1.0011 / 1.0203 / 1.0155e-2, so the lattice-plate differences stay at
-    # +11.4 / +10.9 / +10.9 % (force) and +10.7 / +12.9 / +12.3 % (int|K|): the model
-    # difference. (Morley with the punch: int|K| +0.1 / +4.6 / +6.9 %, moving with the
-    # mesh; with a held point -10.4 / -7.1 / -5.5 %.)
+    # What the comparison reports at mesh 2 is the converged plate's: the
+    # lattice-plate difference moves by no more than the plate itself does, so
+    # what is left of it is no discretisation of the plate's.
     fem, diffs = [], []
     for size, cont in ((2.0, "[]"), (1.0, "[2.0]"), (0.7, "[2.0, 1.0]")):
         cmp = _compare(tmp_path / f"m{size}", "--set", f"fem.mesh_size={size}", "--set",
@@ -141,7 +127,11 @@ def test_plate_side_is_mesh_converged(tmp_path):
     for k, tol in (("push_force", 0.01), ("curvature.sector_band.int_abs_K", 0.03)):
         v = [f[k] for f in fem]
         assert max(v) - min(v) < tol * abs(v[-1]), (k, v)
-    assert all(0.08 < d["push_force"] < 0.14 for d in diffs), diffs
+    # and the difference it leaves is model difference: the plate's spread over
+    # the meshes is a small part of it (measured 5 % of the force's, 21 % of int|K|'s)
+    for k, part in (("push_force", 0.1), ("curvature.sector_band.int_abs_K", 0.3)):
+        d = [x[k] for x in diffs]
+        assert max(d) - min(d) < part * min(abs(x) for x in d), (k, d)
 
 
 def test_the_fold_axis_is_compared_modulo_the_hexagon(small_comparison):
@@ -217,3 +207,138 @@ def test_angles_are_absolute_differences_in_degrees():
     for key in ("aperture_deg", "takeoff_deg", "buckled_axis_deg"):
         assert "rel_diff" not in m[key]
     assert m["push_force"]["rel_diff"] is None  # other measures keep theirs
+
+
+# --- matched physics (module doc) -----------------------------------------------------
+
+MATCHED_MESH = 1.5  # the plate's bulk element size, in units of s a
+MATCHED_RIM_SIZE = 1.0  # its rim elements (a): the potential's 1 a stand-off
+KINDS = {name: kind for name, _, kind in MEASURES}
+
+
+def matched_docs(s: int, deflection: float = 0.15) -> tuple[dict, dict]:
+    """The lattice's and the plate's scene of the small scene at resolution ``s``,
+    matched physics: the budget's lattice step, and the plate with its rim, modulus
+    and push."""
+    base = load_scene(preset="small").model_dump()
+    base["push"]["radius"] = MATCHED_PUSH_RADIUS
+    base["push"]["deflection"] = deflection
+    lat = scaled(base, s)
+    lat["model"] = "lattice"
+    fem = json.loads(json.dumps(lat))
+    fem["model"] = "fem"
+    fem["rim"]["model"] = "potential"
+    fem["material"]["gaussian_modulus"] = "lattice"
+    fem["fem"].update(mesh_size=MATCHED_MESH * s, refinement="fixed", symmetry="mirror",
+                      rim_size=MATCHED_RIM_SIZE)
+    return lat, fem
+
+
+@contextmanager
+def _penalty_start(scene):
+    """Start the potential-rim plate from the penalty plate's minimum on the same mesh,
+    lowered by the stand-off (the plate has no scene key for such a start: from its
+    developable start the potential-rim plate at this push falls into three lifted
+    regions, a lower minimum the lattice does not reach from its own start)."""
+    import fem.dcone as fd
+    from fem.assembly import l2_project
+
+    doc = scene.model_dump()
+    doc["rim"]["model"] = "penalty"
+    x_pen = np.array(fd.solve_dcone(validate_scene(doc).params()).x)
+
+    def start(plate, p, fold_angle=None, half_width=None, epsilon=None):
+        assert plate.N == len(x_pen)
+        x0 = x_pen.copy()
+        _, bw = plate.basis.split_bases()
+        _, iw = plate.basis.split_indices()
+        x0[iw] += l2_project(bw, lambda q: -p.rim.distance + 0.0 * q[0])
+        x0[plate.centre_w] = plate.model.deflection
+        return x0
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(fd, "developable_start", start)
+    try:
+        yield
+    finally:
+        mp.undo()
+
+
+def matched_pair(base: Path, s: int, deflection: float = 0.15) -> dict:
+    """Both models at matched physics: their results and d = (lattice - plate)/|plate|
+    per budget measure (degrees for the apertures)."""
+    lat_doc, fem_doc = matched_docs(s, deflection)
+    tag = f"s{s}_eps{deflection:g}"
+    lat, _ = run_or_reuse(validate_scene(lat_doc), base / f"lattice_{tag}")
+    fem_scene = validate_scene(fem_doc)
+    with _penalty_start(fem_scene):
+        fem, _ = run_or_reuse(fem_scene, base / f"fem_{tag}")
+    a, b = dimensionless(lat), dimensionless(fem)
+    d = {n: (a[n] - b[n]) if KINDS[n] == "angle" else (a[n] - b[n]) / abs(b[n])
+         for n in KINDS if a[n] is not None and b[n]}
+    return dict(lattice=lat, fem=fem, d=d)
+
+
+@pytest.fixture(scope="module")
+def matched_s4(tmp_path_factory):
+    return matched_pair(tmp_path_factory.mktemp("matched"), 4)
+
+
+def test_matched_physics_is_matched(matched_s4):
+    lat, fem = matched_s4["lattice"], matched_s4["fem"]
+    assert lat["converged"] and fem["converged"]
+    assert lat["lifted_regions"] == fem["lifted_regions"] == 1
+    assert fem["parameters"]["rim_model"] == "potential"
+    # epsilon by one rule on both (the rim-force-weighted contact height), and the
+    # stand-off by one rule (C_p calibrated to rim.distance within 5 %)
+    assert fem["epsilon"] == pytest.approx(lat["epsilon"], rel=1e-3)
+    for r in (lat, fem):
+        assert r["min_rim_distance"] == pytest.approx(1.0, rel=0.06)
+    assert fem["parameters"]["push_radius"] == lat["parameters"]["push_radius"] == 8.0
+
+
+def test_models_agree_at_matched_physics(matched_s4):
+    # d = (lattice - plate)/|plate| at s = 4. Measured at s = 4 / 5 / 6 (the
+    # plate's mesh error at 1.5 s a, against 0.75 s a: 0.4 % in force and bending):
+    # push force -8.1 / -7.8 / -7.8 %, bending -4.9 / -4.6 / -4.4 %, stretching
+    # -10.0 / -9.8 / -10.0 %, slope on OP +3.1 / +4.6 / +3.3 %, sector int|K|
+    # -4.1 / -3.6 / -4.6 %, the force-peak aperture +0.4 / +0.2 / +0.6 deg, the gap
+    # aperture +4.3 / +4.5 / +4.6 deg. They plateau in s, so each tolerance is the
+    # plateau with a margin of twice its spread and the plate's mesh error, not a
+    # convergence bound. The sign is the criterion: the lattice is softer. The FvK
+    # plate's small-slope kinematics (kappa = grad grad w, strain with 1/2 grad w
+    # grad w) over-estimates the bending of a cone by 1/cos^2 of its slope: the ideal
+    # inextensible cone's force at epsilon = 0.15 is 12 % below its small-slope
+    # value; and the difference shrinks with epsilon (the slow test).
+    d = matched_s4["d"]
+    assert -0.10 < d["push_force"] < -0.06
+    assert -0.065 < d["energy_bend"] < -0.03
+    assert -0.13 < d["energy_stretch"] < -0.07
+    assert abs(d["slope_OP"]) < 0.06
+    # the plate's angle-deficit int|K| on its own mesh moves by ~3 % with it
+    assert abs(d["sector_int_abs_K"]) < 0.07
+    assert abs(d["aperture_force_deg"]) < 1.5  # the issue's 2 deg, met
+    assert 2.0 < d["aperture_deg"] < 6.5
+
+
+@pytest.mark.slow
+def test_the_matched_difference_by_resolution_and_slope(matched_s4, tmp_path):
+    # s = 4 against 5, and epsilon = 0.15 against 0.1 at s = 4 (about 3 min)
+    s5 = matched_pair(tmp_path, 5)
+    thin = matched_pair(tmp_path, 4, 0.1)
+    d4, d5, d_eps = matched_s4["d"], s5["d"], thin["d"]
+    assert s5["lattice"]["lifted_regions"] == s5["fem"]["lifted_regions"] == 1
+    assert thin["lattice"]["lifted_regions"] == thin["fem"]["lifted_regions"] == 1
+    # the force does not fall with s (measured -8.1 / -7.8 %): a plateau, within
+    # the plate's mesh error plus the lattice's own change from s = 4 to 5 (0.1 %)
+    assert abs(d5["push_force"] - d4["push_force"]) < 0.01
+    assert d5["push_force"] < -0.06
+    # the bending energy's falls slowly (-4.9 / -4.6 %), the rim potential's with
+    # the stand-off's share a / R (-12.5 / -10.6 %)
+    assert abs(d5["energy_bend"]) < abs(d4["energy_bend"]) + 0.002
+    assert abs(d5["energy_rim"]) < abs(d4["energy_rim"]) - 0.01
+    assert abs(d5["aperture_force_deg"]) < 1.5
+    # and both fall with the slope (epsilon 0.15 -> 0.1: force -8.1 -> -6.1 %,
+    # bending -4.9 -> -3.1 %): the plate's small-slope error grows with it
+    assert abs(d_eps["push_force"]) < abs(d4["push_force"]) - 0.01
+    assert abs(d_eps["energy_bend"]) < abs(d4["energy_bend"]) - 0.01
