@@ -358,23 +358,29 @@ def scaling(
 ):
     """Both models over the thickness; power-law fits with confidence intervals.
 
-    Lattice over the paper's h series, FEM over h/R = 1e-2 ... 1e-4 (mirror,
-    mesh continuation, rim and core sizes from the boundary-layer widths). Writes
-    OUT/runs/<hash>/ per point (reused on a re-run), OUT/scaling.json,
-    OUT/scaling.csv, OUT/scaling.png and OUT/report.md, which says which claim
-    about K_rim/K0 the data support. Exit 1 if a point failed or did not converge.
+    Lattice on the paper sheet (R_p = 60) and on one twice its size (R_p = 120)
+    down to h/R = 3e-4, FEM over h/R = 1e-2 ... 1e-4 at 9 points (mirror,
+    adaptive refinement at the plate's defaults; a point whose ladder misses
+    fem.tolerance is listed, not fitted). Writes OUT/runs/<hash>/ per point
+    (reused on a re-run), OUT/scaling.json, OUT/scaling.csv, OUT/scaling.png
+    and OUT/report.md, which says which claim about K_rim/K0 (nearest vertex
+    and rim band) the data support on each model and where the models
+    disagree. Exit 1 if a point failed or did not converge.
     """
-    from compare.studies.scaling import FULL, QUICK, run_scaling
+    from compare.studies.scaling import FULL, QUICK, run_scaling, scaling_points
 
     _check_out(out)
     spec = QUICK if quick else FULL
-    n = len(spec["lattice_h"]) + len(spec["fem_h_over_R"])
+    n = len(scaling_points(spec))
     s = _on_executor(executor, out, n if _on_terminal(progress) else None,
                      lambda ex, tick: run_scaling(out, ex, quick, tick))
-    for model, v in s["verdict"].items():
-        typer.echo(f"{model}: {v}")
+    for name, v in s["verdict"].items():
+        for model, text in v.items():
+            typer.echo(f"{name}, {'lattice vs fem' if model == 'models' else model}: {text}")
     bad = [r for r in s["rows"] if r["status"] != "done"]
-    typer.echo(f"{len(s['rows'])} points, {len(bad)} not done -> {out}/report.md")
+    unmet = [r for r in s["rows"] if r["status"] == "done" and r.get("adaptivity_met") is False]
+    typer.echo(f"{len(s['rows'])} points, {len(bad)} not done, {len(unmet)} ladder check not "
+               f"met -> {out}/report.md")
     if bad:
         raise typer.Exit(EXIT_NOT_CONVERGED)
 
