@@ -314,14 +314,31 @@ def _adapted_mesh(p: SceneParams, res, rule):
     sizes = vertex_sizes(m.points, m.triangles, h, rule.grading)
     R = p.rim.radius if p.rim.enabled else None
     if R is not None:
-        # the rim circle keeps the first level's elements at most: the contact
-        # line's measures (lift-off, the rim reaction) sample it by azimuth
-        cap = rim_size(p, rule.max_size) + rule.grading * np.abs(np.hypot(*m.points.T) - R)
-        sizes = np.minimum(sizes, cap)
+        cap = _rim_cap(p, rule, _rim_length(m, rule.max_size))
+        sizes = np.minimum(sizes, cap + rule.grading * np.abs(np.hypot(*m.points.T) - R))
     new = sheet_mesh(p.sheet.shape, float(p.sheet.size), R, rule.max_size,
                      half=p.mesh.symmetry == "mirror", push_radius=p.push.radius,
                      background=(m.points, m.triangles, sizes))
     return new, eta
+
+
+def _rim_cap(p: SceneParams, rule, rim_now: float) -> float:
+    """The largest element on the rim circle at the next adaptive level.
+
+    The first level's rim size (the contact line's measures, lift-off and the
+    rim reaction, sample the circle by azimuth), and no more than the rim's
+    boundary-layer width sqrt(h R) once the levels have come down to it: the
+    sheet bends over the rim in a layer of that width (docs/models.md,
+    "Adaptive refinement"), which a recovery estimator cannot see on elements
+    much wider than the layer. From the first level's size the cap comes down
+    by the rule's largest refinement per level (``rule.shrink``), so that no
+    level's Newton solve starts with a rim penalty much stiffer than the last's.
+    """
+    first = rim_size(p, rule.max_size)
+    layer = float(np.sqrt(p.sheet.thickness * p.rim.radius))
+    if p.mesh.rim_size is not None or layer >= first:
+        return first
+    return max(layer, min(first, rim_now * rule.shrink))
 
 
 def _rim_length(mesh, fallback: float) -> float:
@@ -373,13 +390,16 @@ def _adapt(p: SceneParams, mat: dict, res, history: list, callback, full: float,
                     min_size=float(triangle_sizes(m.points, m.triangles).min()),
                     quantities=q, seconds=seconds, iterations=iterations)
 
+    first_rim = _rim_length(res.plate.mesh, rule.max_size)
     levels = [record(0, res, history[-1]["seconds"], history[-1]["iterations"])]
     errors, k_rim, met, failed = {}, res.plate.model.rim_stiffness, False, None
     for k in range(1, p.mesh.max_levels + 1):
         t0 = time.perf_counter()
         lmesh, eta = _adapted_mesh(p, res, rule)
         levels[-1]["indicator"] = eta["total"]
-        new, k_rim = _stage_plate(p, mat, _rim_length(lmesh, rule.max_size), 1.0, lmesh, None)
+        # one problem on every level: the first level's rim penalty, not one
+        # stiffened with each level's rim elements (fem.rim_stiffness's rule)
+        new, k_rim = _stage_plate(p, mat, first_rim, 1.0, lmesh, None)
         x0 = transfer(res.plate, res.x, new)
         best, nit, chords, _ = _best_of_starts(p, new, lmesh, [x0], [None], callback, full)
         seconds = time.perf_counter() - t0

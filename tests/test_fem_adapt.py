@@ -216,3 +216,25 @@ def test_a_failed_level_leaves_the_last_converged_one(monkeypatch):
     assert result["counts"]["dofs"] == ad["levels"][0]["dofs"]
     assert ad["summary"].endswith("did not converge (iteration limit reached (test)): the "
                                   "result is level 0's")
+
+
+def test_the_rim_cap_comes_down_to_the_boundary_layer_by_a_third_a_level():
+    from compare.scene.config import load_scene
+    from fem.dcone import _rim_cap, _size_rule, rim_size
+
+    def cap_of(sets, rim_now):
+        p = load_scene(preset="paper", model="fem", overrides=sets).params()
+        rule = _size_rule(p, p.mesh.mesh_size)
+        return _rim_cap(p, rule, rim_now), rim_size(p, rule.max_size), rule
+
+    thin = ["sheet.thickness=0.0038"]  # sqrt(h R) = 0.3800 a against a first rim of 2 a
+    layer = np.sqrt(0.0038 * 38.0)
+    cap, first, rule = cap_of(thin, 2.0)
+    assert first == 2.0 and rule.shrink == pytest.approx(1 / 3)
+    assert cap == pytest.approx(2.0 / 3)  # a third of the rim elements now
+    assert cap_of(thin, 2.0 / 3)[0] == pytest.approx(layer)  # 2/9 is below the layer
+    assert cap_of(thin, layer)[0] == pytest.approx(layer)  # and it stays there
+    # the paper's sheet: the layer (1.969 a) is about the first rim size itself
+    assert cap_of([], 2.0)[0] == pytest.approx(np.sqrt(0.102 * 38.0))
+    # a rim size the user set is kept on every level
+    assert cap_of(thin + ["fem.rim_size=1.5"], 1.5)[0] == pytest.approx(1.5)
