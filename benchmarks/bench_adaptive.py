@@ -129,17 +129,24 @@ def main():
     ap.add_argument("--symmetry", default="none", choices=["none", "mirror"])
     ap.add_argument("--fixed", action="store_true", help="also the fixed mesh-3 solve")
     args = ap.parse_args()
-    cases = [run_case(c, args) for c in args.cases]
-    versions = {p: metadata.version(p) for p in ("numpy", "scipy", "scikit-fem", "gmsh")}
-    doc = dict(benchmark="adaptive", command="python benchmarks/bench_adaptive.py " + " ".join(
-        ["--cases", *args.cases, "--levels", str(args.levels), "--symmetry", args.symmetry]
-        + (["--fixed"] if args.fixed else [])), cases=cases,
-        machine=dict(machine=platform.machine(), cpu_count=os.cpu_count(),
-                     processor=platform.processor(), python=platform.python_version()),
-        threads=os.environ.get("MKL_NUM_THREADS"), versions=versions,
-        time=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "adaptive.json").write_text(json.dumps(doc, indent=2) + "\n")
+    versions = {p: metadata.version(p) for p in ("numpy", "scipy", "scikit-fem", "gmsh")}
+    cases = []
+    for c in args.cases:
+        cases.append(run_case(c, args))
+        # after every case: a long thin case that fails leaves the ones before it
+        doc = dict(benchmark="adaptive", command="python benchmarks/bench_adaptive.py " +
+                   " ".join(["--cases", *args.cases, "--levels", str(args.levels),
+                             "--symmetry", args.symmetry] + (["--fixed"] if args.fixed else [])),
+                   cases=cases,
+                   machine=dict(machine=platform.machine(), cpu_count=os.cpu_count(),
+                                processor=platform.processor(),
+                                python=platform.python_version()),
+                   threads=os.environ.get("MKL_NUM_THREADS"), versions=versions,
+                   time=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        tmp = args.out / ".adaptive.json.tmp"
+        tmp.write_text(json.dumps(doc, indent=2) + "\n")
+        tmp.replace(args.out / "adaptive.json")
 
 
 if __name__ == "__main__":
