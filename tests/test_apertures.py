@@ -68,7 +68,7 @@ def test_quick_points():
 def test_full_points():
     pts = apertures_points(FULL)
     keys = _keys(FULL)
-    assert len(keys) == len(set(keys)) == 5 + 7 + 4 + 3
+    assert len(keys) == len(set(keys)) == 5 + 7 + 4 + 5
     ideal = [k for k in keys if k[0] == "ideal"]
     assert sorted(k[2] for k in ideal) == [20.0, 25.0, 30.0, 38.0, 43.0]
     lat = [k for k in keys if k[0] == "lattice"]
@@ -77,9 +77,16 @@ def test_full_points():
     rp_over_r = sorted(60 / k[2] for k in lat if k[1] == 0.102)
     assert rp_over_r[0] == pytest.approx(1.395, abs=1e-3) and rp_over_r[-1] == 3.0
     fem = [(p, sc) for p, sc in pts if p["model"] == "fem"]
-    assert [p["h"] / p["R"] for p, _ in fem] == pytest.approx([1e-2, 3e-3, 1e-3])
+    assert [p["h"] / p["R"] for p, _ in fem] == pytest.approx([1e-2, 3e-3, 1e-3, 3e-4, 1e-4])
     for _, sc in fem:
         assert sc.fem.symmetry == "mirror" and sc.push.deflection == 0.095
+        assert sc.fem.refinement == "adaptive" and sc.fem.maxiter == 400
+    # the plate points are dcone scaling's own scenes: one study reuses the other's runs
+    from compare.scene.sweep import point_hash
+    from compare.studies.scaling import FULL as SCALING, scaling_points
+
+    shared = {point_hash(sc) for p, sc in scaling_points(SCALING) if p["model"] == "fem"}
+    assert {point_hash(sc) for _, sc in fem} <= shared
     for _, sc in pts:
         assert sc.sheet.size == 60
 

@@ -42,7 +42,7 @@ from compare.scene.config import load_scene
 from compare.scene.report import get_path
 from compare.scene.run import core_radius
 from compare.scene.sweep import point_hash, point_status
-from compare.studies.scaling import fem_sizes, power_law_fit
+from compare.studies.scaling import fem_overrides, power_law_fit
 
 # name -> (path in result.json, unit in the verdict)
 MEASURES = {
@@ -61,15 +61,17 @@ FULL = dict(
     preset="paper",
     lattice_h=[0.2, 0.15, 0.102, 0.07, 0.05, 0.035, 0.025],
     radius_h=0.102, lattice_R=[43.0, 38.0, 30.0, 25.0, 20.0],
-    fem_h_over_R=[1e-2, 3e-3, 1e-3],
-    fem_mesh=4.0, fem_continuation=[6.0], fem_maxiter=400,
+    # the adaptive plate at its defaults (the scenes of dcone scaling's plate
+    # points, so that one study reuses the other's runs)
+    fem_h_over_R=[1e-2, 3e-3, 1e-3, 3e-4, 1e-4],
+    fem_refinement="adaptive", fem_maxiter=400,
 )
 QUICK = dict(
     preset="small",
     lattice_h=[0.2, 0.14, 0.1],
     radius_h=None, lattice_R=[],
     fem_h_over_R=[],
-    fem_mesh=2.0, fem_continuation=[],
+    fem_refinement="fixed", fem_mesh=2.0, fem_continuation=[],
 )
 
 
@@ -78,8 +80,9 @@ def apertures_points(spec: dict) -> list:
 
     ``spec``: ``preset``, ``lattice_h`` (the thickness series at the preset's
     R), ``radius_h`` and ``lattice_R`` (the radius series at one h),
-    ``fem_h_over_R``, ``fem_mesh``, ``fem_continuation``, optionally
-    ``fem_maxiter`` and ``set`` (overrides for every point). The ideal cone is
+    ``fem_h_over_R`` with ``fem_refinement`` ("adaptive", or "fixed" with
+    ``fem_mesh`` and ``fem_continuation``: :func:`compare.studies.scaling.fem_overrides`),
+    optionally ``fem_maxiter`` and ``set`` (overrides for every point). The ideal cone is
     added at every distinct R (its shape does not depend on h). ``params`` holds
     ``model``, ``h``, ``R`` and ``R_p``.
     """
@@ -105,16 +108,9 @@ def apertures_points(spec: dict) -> list:
         add("lattice", float(h), R0)
     for R in spec["lattice_R"]:
         add("lattice", float(spec["radius_h"]), float(R))
-    cont = ",".join(repr(c) for c in spec["fem_continuation"])
     for t in spec["fem_h_over_R"]:
         h = t * R0
-        rim, core = fem_sizes(h, R0, spec["fem_mesh"])
-        extra = [f"fem.mesh_size={spec['fem_mesh']!r}", f"fem.rim_size={rim!r}",
-                 f"fem.core_size={core!r}", "fem.symmetry='mirror'",
-                 f"fem.continuation=[{cont}]", "fem.refinement='fixed'"]
-        if "fem_maxiter" in spec:
-            extra.append(f"fem.maxiter={int(spec['fem_maxiter'])}")
-        add("fem", h, R0, extra)
+        add("fem", h, R0, fem_overrides(spec, h, R0))
     return points
 
 
@@ -183,8 +179,10 @@ def _row(params: dict, runs: Path, scene) -> dict:
     res_path = d / "result.json"
     if res_path.exists():
         res = json.loads(res_path.read_text())
+        ad = res.get("adaptivity") or {}
         row.update(message=res.get("message"), lifted_regions=res.get("lifted_regions"),
-                   wall_seconds=res.get("wall_seconds"))
+                   wall_seconds=res.get("wall_seconds"), adaptivity_met=ad.get("met"),
+                   adaptivity_summary=ad.get("summary"))
         for name, (path, _) in MEASURES.items():
             v = _psi0(res) if path is None else get_path(res, path)
             row[name] = None if v is None or not np.isfinite(v) else float(v)
@@ -212,7 +210,12 @@ def collect(points: list, runs: Path) -> list[dict]:
 
 
 def _good(r: dict) -> bool:
-    return r["status"] == "done" and (r["model"] == "ideal" or r.get("lifted_regions") == 1)
+    """Fitted: converged, one fold, and an adaptive plate's ladder check met."""
+    if r["status"] != "done":
+        return False
+    if r["model"] == "ideal":
+        return True
+    return r.get("lifted_regions") == 1 and r.get("adaptivity_met") is not False
 
 
 def series(rows: list[dict], spec: dict) -> dict[str, list[dict]]:
