@@ -1,8 +1,8 @@
 """FEM work-precision on the verification plates
 (:func:`compare.studies.bench.plate_work_precision`), or with ``--peer`` the
 supported-edge Argyris plates against NGSolve
-(:func:`compare.studies.bench.plate_peer_precision`; the ``ngsolve`` extra,
-dcone alone without it).
+(:func:`compare.studies.bench.plate_peer_record`, the same study and record as
+``dcone bench``'s; the ``ngsolve`` extra, dcone alone without it).
 
     python benchmarks/bench_plates.py --out benchmarks/results [--sizes 0.2 0.1414 ...]
     python benchmarks/bench_plates.py --peer --out benchmarks/data
@@ -22,31 +22,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-THREAD_VARIABLES = ("MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
-
-
-def _versions(*names) -> dict:
-    from importlib import metadata
-
-    out = {}
-    for name in names:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
-def _cpu() -> str | None:
-    """The processor's model name (Linux), for the timings' record."""
-    try:
-        lines = Path("/proc/cpuinfo").read_text().splitlines()
-    except OSError:
-        return None
-    return next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")),
-                None)
-
-
 def main(argv=None):
     from compare.scene.output import provenance
     from compare.studies.bench import (
@@ -55,7 +30,7 @@ def main(argv=None):
         PLATE_ELEMENTS,
         PLATE_SIZES,
         peer_summary_lines,
-        plate_peer_precision,
+        plate_peer_record,
         plate_summary_lines,
         plate_work_precision,
         plot_plates,
@@ -74,12 +49,10 @@ def main(argv=None):
     keep_freed_memory()  # as the dcone command: no page faults on large temporaries
     args.out.mkdir(parents=True, exist_ok=True)
     if args.peer:
-        study = plate_peer_precision(args.sizes or PEER_SIZES, args.elements or PEER_ELEMENTS)
-        (args.out / "plates_peer.json").write_text(json.dumps(
-            dict(sizes=args.sizes or PEER_SIZES, **study, provenance=provenance(),
-                 peer_packages=_versions("ngsolve", "netgen-mesher"), cpu=_cpu(),
-                 threads={k: os.environ.get(k) for k in THREAD_VARIABLES}),
-            indent=2) + "\n")
+        study = plate_peer_record(args.sizes or PEER_SIZES, args.elements or PEER_ELEMENTS)
+        (args.out / "plates_peer.json").write_text(json.dumps(study, indent=2) + "\n")
+        if study["skipped"]:
+            print(study["skipped"])
         print("\n".join(peer_summary_lines(study)))
         return
     args.sizes, args.elements = args.sizes or PLATE_SIZES, args.elements or PLATE_ELEMENTS

@@ -474,23 +474,41 @@ def bench(
     peers: bool | None = typer.Option(
         None, "--peers/--no-peers",
         help="also run LAMMPS (default: when the bench extra is installed)"),
+    plate_peers: bool | None = typer.Option(
+        None, "--plate-peers/--no-plate-peers",
+        help="also run NGSolve on the supported-edge plates (default: when the ngsolve "
+             "extra is installed)"),
 ):
-    """Work-precision: the lattice minimisers and the FEM verification plates.
+    """Work-precision: the lattice minimisers and the FEM plates.
 
     Writes OUT/bench.json (every lattice run, converged or not, with times,
     iterations, evaluations, the lowest Hessian eigenvalues and errors against
     the tightest Newton solve; with LAMMPS also both codes' energies of one
-    configuration), OUT/work_precision.png, OUT/plates.json and OUT/plates.png
-    (plate error against time per element and mesh, Richardson reference and
-    floor, observed orders) and OUT/report.md.
+    configuration; with NGSolve the supported-edge plates of both codes under
+    plate_peer; why a peer did not run under peers_skipped and
+    plate_peers_skipped), OUT/work_precision.png, OUT/plates.json and
+    OUT/plates.png (plate error against time per element and mesh, Richardson
+    reference and floor, observed orders), OUT/plates_peer.json (the clamped
+    FvK disks, dcone's Argyris plates and NGSolve's: seconds to 1e-3 and 1e-4)
+    and OUT/report.md.
     """
-    from compare.studies.bench import plate_summary_lines, run_bench
-    from compare.studies.peer import lammps_available
+    from compare.studies.bench import run_bench
+    from compare.studies.peer import lammps_available, ngsolve_available
 
     if peers and not lammps_available():
         _fail("--peers: LAMMPS is not installed (pip install 'dcone[bench]')")
+    if plate_peers and not ngsolve_available():
+        _fail("--plate-peers: NGSolve is not installed (pip install 'dcone[ngsolve]')")
     _check_out(out)
-    s = run_bench(out, quick=quick, peers=peers)
+    _echo_bench(run_bench(out, quick=quick, peers=peers, plate_peers=plate_peers))
+
+
+def _echo_bench(s: dict) -> None:
+    """The bench's summary on the terminal: lattice runs, plates, supported plates."""
+    from compare.studies.bench import peer_summary_lines, plate_summary_lines
+
+    if s["peers_skipped"]:
+        typer.echo(s["peers_skipped"])
     if s["energy_check"]:
         c = s["energy_check"]
         typer.echo(f"same configuration: dcone {c['dcone']:.15e}, LAMMPS {c['lammps']:.15e} "
@@ -503,6 +521,10 @@ def bench(
                    f"{r['iterations'] or 0:7d} it  energy err "
                    f"{r.get('energy_error', float('nan')):.1e}  converged {r['converged']}")
     for line in plate_summary_lines(s["plates"]):
+        typer.echo(line)
+    if s["plate_peers_skipped"]:
+        typer.echo(s["plate_peers_skipped"])
+    for line in peer_summary_lines(s["plate_peer"]):
         typer.echo(line)
 
 

@@ -9,10 +9,18 @@ from compare.cli import app
 
 
 def test_bench_quick(tmp_path):
-    res = CliRunner().invoke(app, ["bench", "--quick", "--no-peers", "--out", str(tmp_path)])
+    res = CliRunner().invoke(app, ["bench", "--quick", "--no-peers", "--no-plate-peers",
+                                   "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
     s = json.loads((tmp_path / "bench.json").read_text())
     assert (tmp_path / "work_precision.png").stat().st_size > 1000
+    # neither peer, and why: dcone alone on the supported-edge plates' quick ladder
+    assert s["peers"] is False and s["peers_skipped"].startswith("LAMMPS skipped")
+    assert s["plate_peers"] is False and "--no-plate-peers" in s["plate_peers_skipped"]
+    for c in s["plate_peer"]["cases"]:
+        assert set(c["runs"]) == {"p3-argyris", "p4-argyris"}
+        assert all(len(rs) == 4 and all(r["converged"] for r in rs)
+                   for rs in c["runs"].values())
     assert {r["method"] for r in s["runs"]} == {"newton", "newton-double", "lbfgs", "cg"}
     assert len(s["runs"]) == 8  # converged or not, nothing dropped
     assert s["reference"]["force_norm_inf"] <= 1e-10
@@ -111,3 +119,82 @@ def test_ngsolve_peer_solves_the_clamped_fvk_disk():
         assert r["converged"] and r["iterations"] < 12
         # an independent code on the same plate (measured 1.2e-4 and 6.3e-5)
         assert abs(r["w0"] / ref - 1) < 1e-3
+
+
+@pytest.fixture
+def plate_peer_only(monkeypatch):
+    """``dcone bench --quick`` with the lattice and verification plates stubbed
+    out and a tiny supported-plate ladder (two sizes, one element): the
+    plate-peer section alone, through the command."""
+    import compare.studies.bench as bench
+
+    def lattice(out, quick=False, peers=None):
+        return dict(plan=bench.QUICK, reference={}, runs=[], peers=False,
+                    peers_skipped=bench.LAMMPS_SKIPPED["off"], energy_check=None,
+                    provenance={})
+
+    monkeypatch.setattr(bench, "work_precision", lattice)
+    monkeypatch.setattr(bench, "plate_work_precision", lambda sizes: [])
+    monkeypatch.setattr(bench, "PEER_SIZES_QUICK", [0.6, 0.5])
+    monkeypatch.setattr(bench, "PEER_ELEMENTS", ["p3-argyris"])
+    return bench
+
+
+def _bench_plate_peer(tmp_path, *flags):
+    res = CliRunner().invoke(app, ["bench", "--quick", "--no-peers", *flags,
+                                   "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    s = json.loads((tmp_path / "bench.json").read_text())
+    assert {"plan", "reference", "runs", "peers", "energy_check"} <= set(s)  # the contract
+    assert s["plate_peer"] == {k: v for k, v in json.loads(
+        (tmp_path / "plates_peer.json").read_text()).items() if k != "provenance"}
+    assert s["plate_peer"]["sizes"] == [0.6, 0.5]
+    assert [c["case"] for c in s["plate_peer"]["cases"]] == [
+        "clamped FvK, pressure q = 2", "clamped FvK, point force F = 1"]
+    return s, (tmp_path / "report.md").read_text(), res.output
+
+
+def test_bench_runs_the_supported_plates_beside_ngsolve(tmp_path, plate_peer_only):
+    """With the ngsolve extra: NGSolve's rows beside dcone's in bench.json and
+    report.md (measured ~11 s, NGSolve's four solves most of it)."""
+    from compare.studies.peer import ngsolve_available
+
+    if not ngsolve_available():
+        pytest.skip("NGSolve not installed (pip install 'dcone[ngsolve]')")
+    s, report, output = _bench_plate_peer(tmp_path)
+    assert s["plate_peers"] is True and s["plate_peers_skipped"] is None
+    assert s["plate_peer"]["peer"] == "ngsolve"
+    assert s["plate_peer"]["peer_packages"]["ngsolve"]
+    for c in s["plate_peer"]["cases"]:
+        assert set(c["runs"]) == {"p3-argyris", "ngsolve-hhj3"}
+        assert all(len(rs) == 2 and all(r["converged"] for r in rs)
+                   for rs in c["runs"].values())
+        # both codes on the same plate: w0 within 1e-2 of the independent solution
+        assert all(r["error"] < 1e-2 for rs in c["runs"].values() for r in rs)
+        assert set(c["ratio_to_ngsolve"]["p3-argyris"]) == {"0.001", "0.0001"}
+    assert "## Supported-edge plates against NGSolve" in report
+    assert "|  | NGSolve HHJ 3 |" in report and "| dcone p3-argyris |" in report
+    assert "skipped" not in report.split("## Supported-edge")[1]
+    assert "[ngsolve-hhj3]" in output
+
+
+def test_bench_says_the_plate_peer_was_skipped(tmp_path, plate_peer_only, monkeypatch):
+    """Without NGSolve, dcone alone, and the report says so with the install command;
+    --plate-peers then is an input error."""
+    import compare.studies.peer as peer
+
+    monkeypatch.setattr(peer, "ngsolve_available", lambda: False)
+    res = CliRunner().invoke(app, ["bench", "--quick", "--plate-peers", "--out",
+                                   str(tmp_path / "forced")])
+    assert res.exit_code == 2
+    assert "NGSolve is not installed (pip install 'dcone[ngsolve]')" in res.output
+    message = ("NGSolve skipped: the ngsolve extra is not installed "
+               "(pip install 'dcone[ngsolve]'); dcone alone on the supported-edge plates.")
+    assert plate_peer_only.NGSOLVE_SKIPPED["missing"] == message
+    s, report, output = _bench_plate_peer(tmp_path)
+    assert s["plate_peers"] is False and s["plate_peers_skipped"] == message
+    assert s["plate_peer"]["peer"] is None
+    assert all(set(c["runs"]) == {"p3-argyris"} for c in s["plate_peer"]["cases"])
+    assert f"**{message}**" in report and message in output
+    assert "NGSolve HHJ 3" not in report
+    assert f"**{plate_peer_only.LAMMPS_SKIPPED['off']}**" in report

@@ -26,6 +26,16 @@ case and element the Richardson-extrapolated w0 from the three finest meshes
 its own precision (the floor: |w_R − w_R'|, w_R' from the three meshes before)
 and the observed orders against the independent reference.
 
+The supported-edge half (:func:`plate_peer_precision`): the clamped, in-plane
+immovable FvK disks under a pressure and a point force, dcone's Argyris plates
+and, with the ``ngsolve`` extra, NGSolve's HHJ plate
+(:func:`compare.studies.peer.ngsolve_plate`) on the same disks, each code's
+process time to 1e-3 and 1e-4 in w0. ``dcone bench`` and
+``benchmarks/bench_plates.py --peer`` both run it through
+:func:`plate_peer_record`. A peer that does not run (LAMMPS, NGSolve) is said
+so, with the reason and the install command (``peers_skipped``,
+``plate_peers_skipped``; :data:`LAMMPS_SKIPPED`, :data:`NGSOLVE_SKIPPED`).
+
 Every run solves one problem: the reference's calibrated rim strength C_p; our
 methods run the full solver (centre height adjusted to the measured epsilon),
 LAMMPS holds the centre at the reference's final height (the problem of the
@@ -36,6 +46,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -54,6 +65,19 @@ QUICK = dict(preset="small", overrides=["sheet.size=12", "rim.radius=8.0"],
 FULL = dict(preset="paper", overrides=[], tolerances=[1e-4, 1e-6, 1e-8],
             maxiter={"newton": 500, "lbfgs": 20000, "cg": 20000, "lammps": 20000})
 LAMMPS_STYLES = ("cg", "hftn", "fire")
+# why a peer did not run: in bench.json (peers_skipped, plate_peers_skipped) and report.md
+LAMMPS_SKIPPED = {
+    "off": "LAMMPS skipped: not requested (--no-peers).",
+    "missing": "LAMMPS skipped: the bench extra is not installed "
+               "(pip install 'dcone[bench]').",
+    "reference": "LAMMPS skipped: the reference solve failed.",
+}
+NGSOLVE_SKIPPED = {
+    "off": "NGSolve skipped: not requested (--no-plate-peers); "
+           "dcone alone on the supported-edge plates.",
+    "missing": "NGSolve skipped: the ngsolve extra is not installed "
+               "(pip install 'dcone[ngsolve]'); dcone alone on the supported-edge plates.",
+}
 MIN_EIGENVALUE = -1e-8  # k: below this the configuration is a saddle
 
 
@@ -171,10 +195,9 @@ def work_precision(out: Path, quick: bool = False,
                    peers: bool | None = None) -> dict:
     """Run the work-precision study; write ``bench.json`` and ``work_precision.png``.
 
-    ``peers``: also run LAMMPS (default: when :func:`compare.studies.peer.lammps_available`).
+    ``peers``: also run LAMMPS (default: when :func:`compare.studies.peer.lammps_available`);
+    ``peers_skipped`` says why it did not (:data:`LAMMPS_SKIPPED`), or is None.
     """
-    from compare.studies.peer import lammps_available
-
     plan = QUICK if quick else FULL
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -189,8 +212,9 @@ def work_precision(out: Path, quick: bool = False,
                      energy=energy)
     runs = [_solve(plan, m, g, ref.get("C_p"), energy)[0]
             for m in methods for g in plan["tolerances"]]
+    skipped = _lammps_skipped(peers, state)
     if peers is None:
-        peers = lammps_available()
+        peers = skipped != LAMMPS_SKIPPED["missing"]
     check = None
     if peers and state is not None:
         check = energy_check(state)
@@ -206,10 +230,22 @@ def work_precision(out: Path, quick: bool = False,
         r["rim_error"] = abs(r["rim_int_K"] - ref["rim_int_K"]) / max(abs(ref["rim_int_K"]),
                                                                      1e-300)
     summary = json_ready(dict(plan=plan, reference=ref, runs=runs, peers=bool(peers),
-                              energy_check=check, provenance=provenance()))
+                              peers_skipped=skipped, energy_check=check,
+                              provenance=provenance()))
     atomic_write_text(out / "bench.json", json.dumps(summary, indent=2) + "\n")
     _plot(runs, out / "work_precision.png")
     return summary
+
+
+def _lammps_skipped(peers, state):
+    """Why LAMMPS does not run (:data:`LAMMPS_SKIPPED`), or None when it does."""
+    from compare.studies.peer import lammps_available
+
+    if peers is False:
+        return LAMMPS_SKIPPED["off"]
+    if peers is None and not lammps_available():
+        return LAMMPS_SKIPPED["missing"]
+    return LAMMPS_SKIPPED["reference"] if state is None else None
 
 
 PLATE_R, PLATE_D, PLATE_NU = 1.0, 1.0, 0.3  # radius, bending modulus, Poisson
@@ -322,6 +358,7 @@ def plate_work_precision(sizes=None, elements=None) -> list:
 PEER_CASES = {"clamped FvK, pressure q = 2": dict(pressure=2.0),
               "clamped FvK, point force F = 1": dict(force=1.0)}
 PEER_SIZES = [0.6, 0.5, 0.4, 0.3, 0.2, 0.14, 0.1]
+PEER_SIZES_QUICK = [0.6, 0.4, 0.3, 0.2]  # dcone bench --quick
 PEER_ELEMENTS = ["p3-argyris", "p4-argyris"]
 PEER_TOLERANCES = (1e-3, 1e-4)
 # NGSolve's disk: a core of radius 0.05 R at maxh / 8 about the point force (of
@@ -362,8 +399,13 @@ def time_to_tolerance(runs, tol):
     return min(runs[i]["process_seconds"] for i in good) if good else None
 
 
-def plate_peer_precision(sizes=None, elements=None) -> dict:
+def plate_peer_precision(sizes=None, elements=None, peer: bool | None = None) -> dict:
     """dcone's Argyris plates against NGSolve's HHJ on the clamped FvK disks.
+
+    ``peer``: run NGSolve (default: when
+    :func:`compare.studies.peer.ngsolve_available`; True without it raises
+    RuntimeError); without it dcone runs alone and ``skipped`` says why
+    (:data:`NGSOLVE_SKIPPED`).
 
     For each case of :data:`PEER_CASES` and mesh size, dcone's runs (each
     element) and NGSolve's (:func:`compare.studies.peer.ngsolve_plate`, order 3)
@@ -378,7 +420,12 @@ def plate_peer_precision(sizes=None, elements=None) -> dict:
 
     sizes = list(PEER_SIZES if sizes is None else sizes)
     elements = list(PEER_ELEMENTS if elements is None else elements)
-    peer = ngsolve_available()
+    available = ngsolve_available()
+    if peer and not available:
+        raise RuntimeError("NGSolve is not installed (pip install 'dcone[ngsolve]')")
+    skipped = (None if available else NGSOLVE_SKIPPED["missing"]) if peer is None else (
+        None if peer else NGSOLVE_SKIPPED["off"])
+    peer = skipped is None
     meshes = {s: sheet_mesh("disk", PLATE_R, None, s, core_size=s / 4) for s in sizes}
     # one untimed solve each first: imports, compiled kernels and caches warm
     _timed_dcone(meshes[sizes[0]], dict(force=1.0), elements[0])
@@ -404,7 +451,73 @@ def plate_peer_precision(sizes=None, elements=None) -> dict:
                       for t in times[e]} for e in elements}
         cases.append(dict(case=name, reference=ref, w0_over_h=ref / H_PLATE, runs=runs,
                           seconds_to_tolerance=times, ratio_to_ngsolve=ratios))
-    return dict(peer="ngsolve" if peer else None, cases=cases)
+    return dict(peer="ngsolve" if peer else None, skipped=skipped, cases=cases)
+
+
+THREAD_VARIABLES = ("MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def _versions(*names) -> dict:
+    from importlib import metadata
+
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def _cpu() -> str | None:
+    """The processor's model name (Linux), for the timings' record."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return None
+    return next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")),
+                None)
+
+
+def plate_peer_record(sizes=None, elements=None, peer: bool | None = None) -> dict:
+    """:func:`plate_peer_precision` with what its times need beside them: the
+    sizes and elements, the peer's package versions, the processor, the thread
+    variables and the provenance (``plates_peer.json``; ``plate_peer`` in
+    ``bench.json``)."""
+    sizes = list(PEER_SIZES if sizes is None else sizes)
+    elements = list(PEER_ELEMENTS if elements is None else elements)
+    study = plate_peer_precision(sizes, elements, peer)
+    return json_ready(dict(sizes=sizes, elements=elements, **study, provenance=provenance(),
+                           peer_packages=_versions("ngsolve", "netgen-mesher"), cpu=_cpu(),
+                           threads={k: os.environ.get(k) for k in THREAD_VARIABLES}))
+
+
+def _code_label(code: str) -> str:
+    return "NGSolve HHJ 3" if code == "ngsolve-hhj3" else f"dcone {code}"
+
+
+def _seconds(v) -> str:
+    return "—" if v is None else f"{v:.2f}"
+
+
+def peer_table_lines(study: dict) -> list[str]:
+    """The supported-edge plates as a markdown table: per case and code the
+    process seconds to each tolerance, the ratio to NGSolve, the finest error."""
+    tols = [f"{t:g}" for t in PEER_TOLERANCES]
+    shown = [f"{t:.0e}".replace("e-0", "e-") for t in PEER_TOLERANCES]
+    lines = ["| case | code | " + " | ".join(f"seconds to {t}" for t in shown)
+             + " | ratio to NGSolve (" + " / ".join(shown) + ") | finest error (free dofs) |",
+             "|---" * (4 + len(tols)) + "|"]
+    for c in study["cases"]:
+        for i, (code, t) in enumerate(c["seconds_to_tolerance"].items()):
+            ratio = c["ratio_to_ngsolve"].get(code)
+            last = c["runs"][code][-1]
+            lines.append(
+                f"| {c['case'] if i == 0 else ''} | {_code_label(code)} | "
+                + " | ".join(_seconds(t[tol]) for tol in tols) + " | "
+                + (" / ".join(_seconds(ratio[tol]) for tol in tols) if ratio else "—")
+                + f" | {last['error']:.1e} ({last['free']:,}) |")
+    return lines
 
 
 def peer_summary_lines(study: dict) -> list[str]:
@@ -461,14 +574,20 @@ def plate_summary_lines(results) -> list[str]:
     return lines
 
 
-def run_bench(out: Path, quick: bool = False, peers: bool | None = None) -> dict:
-    """``dcone bench``: the lattice work-precision and the plate work-precision.
+def run_bench(out: Path, quick: bool = False, peers: bool | None = None,
+              plate_peers: bool | None = None) -> dict:
+    """``dcone bench``: the lattice work-precision, the plate work-precision and
+    the supported-edge plates against NGSolve.
 
     Writes ``bench.json`` and ``work_precision.png`` (lattice, see
     :func:`work_precision`), ``plates.json`` and ``plates.png`` (plates, see
-    :func:`plate_work_precision`; ``--quick``: the four coarsest sizes) and
-    ``report.md`` (both summarised). Returns the lattice summary with the plate
-    results under ``plates``.
+    :func:`plate_work_precision`; ``--quick``: the four coarsest sizes),
+    ``plates_peer.json`` (:func:`plate_peer_record` on :data:`PEER_SIZES`,
+    ``--quick`` :data:`PEER_SIZES_QUICK`; NGSolve when ``plate_peers``, default
+    when installed) and ``report.md`` (all summarised). ``bench.json`` gains
+    ``plate_peers`` (bool, did NGSolve run), ``plate_peers_skipped`` (why not,
+    or null) and ``plate_peer`` (the record without its provenance). Returns
+    the lattice summary with those and the plate results under ``plates``.
     """
     out = Path(out)
     summary = work_precision(out, quick=quick, peers=peers)
@@ -477,6 +596,13 @@ def run_bench(out: Path, quick: bool = False, peers: bool | None = None) -> dict
     atomic_write_text(out / "plates.json", json.dumps(json_ready(dict(
         sizes=sizes, results=plates, provenance=provenance())), indent=2) + "\n")
     plot_plates(plates, out / "plates.png")
+    record = plate_peer_record(PEER_SIZES_QUICK if quick else PEER_SIZES, PEER_ELEMENTS,
+                               plate_peers)
+    atomic_write_text(out / "plates_peer.json", json.dumps(record, indent=2) + "\n")
+    summary.update(plate_peers=record["peer"] is not None,
+                   plate_peers_skipped=record["skipped"],
+                   plate_peer={k: v for k, v in record.items() if k != "provenance"})
+    atomic_write_text(out / "bench.json", json.dumps(summary, indent=2) + "\n")
     atomic_write_text(out / "report.md", _report(summary, plates))
     summary["plates"] = plates
     return summary
@@ -488,6 +614,8 @@ def _report(summary: dict, plates: list) -> str:
              f"Lattice: `{summary['plan']['preset']}` {' '.join(summary['plan']['overrides'])}; "
              f"reference Newton gtol 1e-10: energy {ref.get('energy', float('nan')):.12e}, "
              f"||F||inf {ref.get('force_norm_inf', float('nan')):.1e}.", ""]
+    if summary.get("peers_skipped"):
+        lines += [f"**{summary['peers_skipped']}**", ""]
     if summary.get("energy_check"):
         c = summary["energy_check"]
         lines += [f"Same configuration in both codes: dcone {c['dcone']:.15e}, LAMMPS "
@@ -507,7 +635,20 @@ def _report(summary: dict, plates: list) -> str:
     lines += ["", "![lattice work-precision](work_precision.png)", "", "## Plates", ""]
     lines += [f"- {line}" for line in plate_summary_lines(plates)]
     lines += ["", "![plate work-precision](plates.png)", ""]
+    if summary.get("plate_peer"):
+        lines += _peer_report(summary["plate_peer"])
     return "\n".join(lines)
+
+
+def _peer_report(record: dict) -> list[str]:
+    sizes = ", ".join(f"{s:g}" for s in record["sizes"])
+    lines = ["## Supported-edge plates against NGSolve", "",
+             "Clamped, in-plane immovable FvK disks (h/R = 0.01) under q = 2 and F = 1; "
+             f"error of w0 against the axisymmetric FvK solution; mesh sizes {sizes}; "
+             "process seconds to each tolerance (every finer run within it).", ""]
+    if record["skipped"]:
+        lines += [f"**{record['skipped']}**", ""]
+    return lines + peer_table_lines(record) + [""]
 
 
 def _plot(runs, path):
