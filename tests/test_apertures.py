@@ -83,7 +83,8 @@ def test_full_points():
         assert sc.fem.refinement == "adaptive" and sc.fem.maxiter == 400
     # the plate points are dcone scaling's own scenes: one study reuses the other's runs
     from compare.scene.sweep import point_hash
-    from compare.studies.scaling import FULL as SCALING, scaling_points
+    from compare.studies.scaling import FULL as SCALING
+    from compare.studies.scaling import scaling_points
 
     shared = {point_hash(sc) for p, sc in scaling_points(SCALING) if p["model"] == "fem"}
     assert {point_hash(sc) for _, sc in fem} <= shared
