@@ -112,6 +112,10 @@ class PlateMesh:
     ``refinement`` "adaptive": ``mesh_size`` is the first level's, re-meshed
     from the error indicator (:mod:`fem.adapt`) until ``tolerance`` or
     ``max_levels``; ``min_size`` None: a quarter of the first level's core size.
+    ``start`` "penalty": a potential-rim d-cone starts from the penalty plate's
+    minimum on the first level's mesh, lowered by ``rim.distance``
+    (:func:`fem.dcone.solve_ladder`); "developable" (and on any other plate): the
+    developable start.
     """
 
     mesh_size: float = 3.0
@@ -129,6 +133,7 @@ class PlateMesh:
     tolerance: float = 0.02
     max_levels: int = 4
     min_size: float | None = None
+    start: str = "developable"
 
 
 @dataclass(frozen=True)

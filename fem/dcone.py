@@ -203,6 +203,63 @@ def _stage_starts(p: SceneParams, new, plate, res, same_mesh: bool, fraction: fl
     return [None], [None]
 
 
+def penalty_start_applies(p: SceneParams) -> bool:
+    """Whether ``fem.start = "penalty"`` changes the start: on a d-cone scene (a rim,
+    ``push.deflection``) whose plate has the potential rim; elsewhere it is the
+    developable start."""
+    return (p.mesh.start == "penalty" and p.rim.enabled and p.rim.model == "potential"
+            and p.push.deflection is not None)
+
+
+def _penalty_start(p: SceneParams, mat: dict, new, lmesh, level: float, fraction: float,
+                   callback, full: float):
+    """The potential-rim plate's start from the penalty plate's minimum (``fem.start =
+    "penalty"``).
+
+    The penalty plate of the same set-up (``rim.model = "penalty"``) is solved on
+    the first stage's mesh ``lmesh`` (of size ``level``) at the same push
+    (``fraction`` of it) from its developable starts, as a penalty run's first
+    stage is; its state, with w lowered by the stand-off ``rim.distance`` and the
+    centre at the potential plate's push, starts the plate ``new`` (also when the
+    penalty solve did not converge: its record says so). From the developable start the
+    potential-rim plate can fall into several lifted regions where the penalty
+    plate keeps one (docs/models.md, "The difference budget").
+
+    Returns
+    -------
+    x0 : ndarray
+        The start of ``new`` (its dofs).
+    record : dict
+        The penalty stage as a ``continuation`` entry of ``result.json``:
+        ``stage`` "penalty start", ``rim_model``, ``mesh_size``, ``dofs``,
+        ``iterations``, ``chord_steps``, ``max_chord``, ``factor_precision``,
+        ``seconds``, ``converged``, ``energy`` (full sheet), ``lowered_by``.
+    """
+    from dataclasses import replace
+
+    from fem.assembly import l2_project
+
+    t0 = time.perf_counter()
+    pp = replace(p, rim=replace(p.rim, model="penalty"))
+    pen, _ = _stage_plate(pp, mat, rim_size(p, level), fraction, lmesh, None)
+    x0s, widths = _stage_starts(pp, pen, None, None, False, fraction)
+    best, iterations, chords, starts = _best_of_starts(pp, pen, lmesh, x0s, widths,
+                                                       callback, full)
+    x0 = np.array(best.x, dtype=float)
+    _, bw = new.basis.split_bases()
+    _, iw = new.basis.split_indices()
+    x0[iw] += l2_project(bw, lambda q: np.full(q[0].shape, -p.rim.distance))
+    x0[new.centre_w] = new.model.deflection
+    record = dict(stage="penalty start", rim_model="penalty", mesh_size=level,
+                  dofs=int(pen.N), iterations=iterations, chord_steps=chords,
+                  max_chord=int(best.max_chord), factor_precision=best.factor_precision,
+                  seconds=time.perf_counter() - t0, converged=bool(best.success),
+                  energy=float(best.energy["total"]) * full, lowered_by=p.rim.distance)
+    if starts:
+        record["starts"] = starts
+    return x0, record
+
+
 EPS_TOL = 1e-4  # the potential rim: the measured epsilon within this (relative) of the push
 DISTANCE_TOL = 0.05  # and the stand-off within this of rim.distance (the lattice's rules)
 MAX_RIM_PASSES = 20
@@ -444,7 +501,10 @@ def solve_ladder(p: SceneParams, callback=None, mesh=None, quantities=None):
     started from the previous solution (:func:`fem.points.transfer`); every
     projected start is first relaxed in-plane
     (:meth:`fem.plate.FvKPlate.relax_membrane`). With ``mesh.load_steps`` the
-    first level is solved first at those fractions of the push. ``mesh``
+    first level is solved first at those fractions of the push. With ``mesh.start
+    = "penalty"`` on a potential-rim d-cone the first stage starts from the penalty
+    plate's minimum on its mesh (:func:`_penalty_start`, recorded as the first
+    entry of ``levels``). ``mesh``
     replaces the scene's gmsh mesh (tests). With ``mesh.refinement =
     "adaptive"`` the last of these is the first level of :func:`_adapt`, whose
     stopping test reads ``quantities`` (:func:`level_quantities`'s signature).
@@ -454,7 +514,8 @@ def solve_ladder(p: SceneParams, callback=None, mesh=None, quantities=None):
     res : OptimizeResult
         :func:`fem.plate.solve_plate`'s result of the last stage, with
         ``levels`` (every stage's mesh size, dofs, iterations, chord steps,
-        seconds, convergence and full-sheet energy), ``full_sheet`` (2 on a
+        seconds, convergence and full-sheet energy; a penalty start's stage
+        first), ``full_sheet`` (2 on a
         mirror half, else 1) and ``adaptivity`` (:func:`_adapt`'s record, None
         on a fixed mesh).
     mat : dict
@@ -473,7 +534,13 @@ def solve_ladder(p: SceneParams, callback=None, mesh=None, quantities=None):
             lmesh = _stage_mesh(p, level, mesh)
         new, k_rim = _stage_plate(p, mat, rim_size(p, level), fraction, lmesh,
                                   plate if same_mesh else None)
-        x0s, widths = _stage_starts(p, new, plate, res, same_mesh, fraction)
+        if plate is None and penalty_start_applies(p):
+            x0, record = _penalty_start(p, mat, new, lmesh, level, fraction, callback, full)
+            history.append(record)
+            t0 += record["seconds"]  # the stage's own seconds, not its start's
+            x0s, widths = [x0], [None]
+        else:
+            x0s, widths = _stage_starts(p, new, plate, res, same_mesh, fraction)
         best, iterations, chords, starts = _best_of_starts(p, new, lmesh, x0s, widths,
                                                            callback, full)
         plate, res = new, best

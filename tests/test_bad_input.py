@@ -301,3 +301,10 @@ def test_the_memory_estimate_follows_the_growth_benchmark():
     # log N growth up to R_p = 600
     for side, peak in ((120, 0.81e9), (240, 2.81e9)):
         assert peak <= lattice_memory_estimate(side) <= 1.25 * peak
+
+
+def test_a_bad_plate_start_is_refused(tmp_path):
+    _refused(tmp_path, ["run", "--preset", "small", "--model", "fem", "--set",
+                        "fem.start=penalised", "--out", str(tmp_path / "never")],
+             "fem.start = \"penalised\": Input should be 'developable' or 'penalty'",
+             exact=True)

@@ -69,6 +69,10 @@ def test_the_chain_runs_from_the_plate_to_the_finest_lattice():
     assert steps[1].doc["push"]["radius"] == 2.0
     assert steps[2].doc["material"]["gaussian_modulus"] == "lattice"
     assert steps[3].doc["rim"]["model"] == "potential"
+    # the rim step starts from the penalty plate of the step before it, so that
+    # both sides of it hold the same fold (docs/models.md, "The difference budget")
+    assert steps[3].doc["fem"]["start"] == "penalty"
+    assert all(s.doc["fem"]["start"] == "developable" for s in steps[:3])
     finest = validate_scene(steps[-1].doc)
     assert finest.sheet.size == 120 and finest.push_radius() == 12.0
     assert finest.sheet.thickness == pytest.approx(0.6)
@@ -94,3 +98,11 @@ def test_quick_budget_end_to_end(tmp_path):
         if b["residual"][n] is not None:
             assert abs(b["residual"][n]) < 1e-12
     assert (out / "budget.md").exists() and (out / "budget.png").exists()
+    # the rim step started from the penalty plate (fem.start = "penalty"); a step
+    # that changes the number of lifted regions is named in budget.md's flag
+    rim = b["steps"][3]
+    assert rim["name"].startswith("rim:")
+    assert b["same_state"] == (not b["state_changes"])
+    for c in b["state_changes"]:
+        assert c["penalty_start"] == (c["step"] == rim["name"])
+        assert f"- {c['step']}: " in (out / "budget.md").read_text()

@@ -17,15 +17,14 @@ lattice's kappa_G, the lattice's C_p/d^8 rim at its 1 a stand-off on the plate
 (rim.model = potential), epsilon by the same contact-height rule, one fold on
 both. The plate is the mirror half (its fold on y = 0) at mesh 1.5 s a with rim
 elements of 1 a, started from the penalty plate's one-fold minimum lowered by
-the stand-off: from the developable start the potential-rim plate falls into
-three lifted regions where the lattice keeps one (:func:`_penalty_start`). The
+the stand-off (``fem.start = "penalty"``): from the developable start the
+potential-rim plate falls into three lifted regions where the lattice keeps one. The
 tolerances are the budget's: what the difference does as s grows, with its
 reason, at s = 4 (fast) and s = 4, 5 (slow).
 """
 
 import json
 import shutil
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -219,7 +218,7 @@ KINDS = {name: kind for name, _, kind in MEASURES}
 def matched_docs(s: int, deflection: float = 0.15) -> tuple[dict, dict]:
     """The lattice's and the plate's scene of the small scene at resolution ``s``,
     matched physics: the budget's lattice step, and the plate with its rim, modulus
-    and push."""
+    and push, started from the penalty plate's minimum (``fem.start = "penalty"``)."""
     base = load_scene(preset="small").model_dump()
     base["push"]["radius"] = MATCHED_PUSH_RADIUS
     base["push"]["deflection"] = deflection
@@ -230,38 +229,8 @@ def matched_docs(s: int, deflection: float = 0.15) -> tuple[dict, dict]:
     fem["rim"]["model"] = "potential"
     fem["material"]["gaussian_modulus"] = "lattice"
     fem["fem"].update(mesh_size=MATCHED_MESH * s, refinement="fixed", symmetry="mirror",
-                      rim_size=MATCHED_RIM_SIZE)
+                      rim_size=MATCHED_RIM_SIZE, start="penalty")
     return lat, fem
-
-
-@contextmanager
-def _penalty_start(scene):
-    """Start the potential-rim plate from the penalty plate's minimum on the same mesh,
-    lowered by the stand-off (the plate has no scene key for such a start: from its
-    developable start the potential-rim plate at this push falls into three lifted
-    regions, a lower minimum the lattice does not reach from its own start)."""
-    import fem.dcone as fd
-    from fem.assembly import l2_project
-
-    doc = scene.model_dump()
-    doc["rim"]["model"] = "penalty"
-    x_pen = np.array(fd.solve_dcone(validate_scene(doc).params()).x)
-
-    def start(plate, p, fold_angle=None, half_width=None, epsilon=None):
-        assert plate.N == len(x_pen)
-        x0 = x_pen.copy()
-        _, bw = plate.basis.split_bases()
-        _, iw = plate.basis.split_indices()
-        x0[iw] += l2_project(bw, lambda q: -p.rim.distance + 0.0 * q[0])
-        x0[plate.centre_w] = plate.model.deflection
-        return x0
-
-    mp = pytest.MonkeyPatch()
-    mp.setattr(fd, "developable_start", start)
-    try:
-        yield
-    finally:
-        mp.undo()
 
 
 def matched_pair(base: Path, s: int, deflection: float = 0.15) -> dict:
@@ -270,9 +239,7 @@ def matched_pair(base: Path, s: int, deflection: float = 0.15) -> dict:
     lat_doc, fem_doc = matched_docs(s, deflection)
     tag = f"s{s}_eps{deflection:g}"
     lat, _ = run_or_reuse(validate_scene(lat_doc), base / f"lattice_{tag}")
-    fem_scene = validate_scene(fem_doc)
-    with _penalty_start(fem_scene):
-        fem, _ = run_or_reuse(fem_scene, base / f"fem_{tag}")
+    fem, _ = run_or_reuse(validate_scene(fem_doc), base / f"fem_{tag}")
     a, b = dimensionless(lat), dimensionless(fem)
     d = {n: (a[n] - b[n]) if KINDS[n] == "angle" else (a[n] - b[n]) / abs(b[n])
          for n in KINDS if a[n] is not None and b[n]}
@@ -289,12 +256,37 @@ def test_matched_physics_is_matched(matched_s4):
     assert lat["converged"] and fem["converged"]
     assert lat["lifted_regions"] == fem["lifted_regions"] == 1
     assert fem["parameters"]["rim_model"] == "potential"
+    # started from the penalty plate's minimum on the same mesh (fem.start = "penalty")
+    first = fem["continuation"][0]
+    assert first["stage"] == "penalty start" and first["converged"]
+    assert first["dofs"] == fem["counts"]["dofs"]
     # epsilon by one rule on both (the rim-force-weighted contact height), and the
     # stand-off by one rule (C_p calibrated to rim.distance within 5 %)
     assert fem["epsilon"] == pytest.approx(lat["epsilon"], rel=1e-3)
     for r in (lat, fem):
         assert r["min_rim_distance"] == pytest.approx(1.0, rel=0.06)
     assert fem["parameters"]["push_radius"] == lat["parameters"]["push_radius"] == 8.0
+
+
+def test_the_penalty_start_keeps_one_fold(tmp_path):
+    # fem.start = "penalty" on the matched plate at s = 4, a coarse mesh (3 s a):
+    # the penalty plate is solved first on the same mesh and recorded, and the
+    # potential-rim plate started from it keeps its one fold (measured: penalty
+    # stage 43 iterations, E 0.1060; then 20 iterations, E 0.1093, one lifted
+    # region, ~21 s). From the developable start the same plate falls into three
+    # lifted regions (E 0.0835, 116 iterations); at s = 1-3, where the lattice
+    # also holds three, the penalty start falls into them as well.
+    _, doc = matched_docs(4)
+    doc["fem"]["mesh_size"] = 3.0 * 4
+    fem, _ = run_or_reuse(validate_scene(doc), tmp_path / "fem")
+    assert fem["converged"] and fem["lifted_regions"] == 1
+    stage, solve = fem["continuation"]
+    assert stage["stage"] == "penalty start" and stage["rim_model"] == "penalty"
+    assert stage["converged"] and stage["iterations"] > 0 and stage["lowered_by"] == 1.0
+    assert stage["dofs"] == solve["dofs"] == fem["counts"]["dofs"]
+    assert stage["energy"] == pytest.approx(0.1060, rel=0.01)
+    assert fem["iterations"] == stage["iterations"] + solve["iterations"]
+    assert solve["energy"] == pytest.approx(fem["energy"]["total"], rel=1e-12)
 
 
 def test_models_agree_at_matched_physics(matched_s4):

@@ -133,6 +133,10 @@ class Fem(_Strict):
         description="more d-cone starts on the first level (lifted-sector half-widths, rad); "
                     "the lowest minimum is continued")
 
+    start: Literal["developable", "penalty"] = Field(
+        "developable", description="the potential-rim plate's start: the developable cone, "
+        "or the penalty plate's minimum on the first level's mesh lowered by rim.distance "
+        "(solved first); on any other plate the developable cone")
     load_steps: list[float] = Field(
         default_factory=list,
         description="load continuation in the push: fractions of push.deflection (or "
@@ -333,7 +337,8 @@ class Scene(_Strict):
                 self.plate_element(), fs.maxiter,
                 None if fs.chord_steps == "auto" else fs.chord_steps, fs.symmetry,
                 tuple(fs.continuation), tuple(fs.start_half_widths), tuple(fs.load_steps),
-                self.plate_refinement(), fs.tolerance, fs.max_levels, fs.min_size),
+                self.plate_refinement(), fs.tolerance, fs.max_levels, fs.min_size,
+                fs.start),
         )
 
     def start_half_width(self) -> float:

@@ -105,8 +105,11 @@ def budget_steps(scene: Scene, resolutions=(1, 2, 3, 4, 5, 6), plate_mesh=None,
     of radius ``push_radius`` a on both models, at s = 1); the plate's
     Gaussian modulus set to the lattice's -4 kappa / 3; the plate's rim the
     lattice's potential (at its stand-off, epsilon measured from the
-    force-weighted contact height as on the lattice); the lattice at s = 1;
-    the lattice at each further resolution s.
+    force-weighted contact height as on the lattice), started from the
+    previous step's penalty plate lowered by the stand-off (``fem.start =
+    "penalty"``: from the developable cone the potential-rim plate can fall into
+    another number of lifted regions, and the step would compare two minima);
+    the lattice at s = 1; the lattice at each further resolution s.
     """
     base = scene.model_dump()
     if plate_mesh is not None:
@@ -122,6 +125,7 @@ def budget_steps(scene: Scene, resolutions=(1, 2, 3, 4, 5, 6), plate_mesh=None,
     kg["material"]["gaussian_modulus"] = "lattice"
     pot = json.loads(json.dumps(kg))
     pot["rim"]["model"] = "potential"
+    pot["fem"]["start"] = "penalty"
     steps = [Step("plate defaults", "fem", plate),
              Step(f"push: flat punch rho = {push_radius:g} a on both", "fem", punch),
              Step("kappa_G: the lattice's -4 kappa/3", "fem", kg),
@@ -218,10 +222,14 @@ def run_budget(scene: Scene, out: Path, executor, quick: bool = False, progress=
              ((v[name] - plate[name]) / abs(plate[name]) if plate[name] else None)
              for _, v in lattices]
         convergence[name] = dict(order_of_convergence(s, d), differences=d)
-    counts = {r.get("lifted_regions") for r in results}
+    counts = [r.get("lifted_regions") for r in results]
     summary = dict(
         scene=scene.model_dump(), quick=quick,
-        same_state=len(counts) == 1,
+        same_state=len(set(counts)) == 1,
+        state_changes=[dict(step=st.name, lifted_regions=[a, b],
+                            penalty_start=st.doc.get("fem", {}).get("start") == "penalty")
+                       for st, a, b in zip(steps[1:], counts[:-1], counts[1:], strict=True)
+                       if a != b],
         steps=[dict(name=st.name, model=st.what, converged=r.get("converged"),
                     lifted_regions=r.get("lifted_regions"), values=v, **t)
                for st, r, v, t in zip(steps, results, values, table["steps"], strict=True)],
@@ -253,7 +261,12 @@ def _report(b: dict) -> str:
     if not b["same_state"]:
         lines += ["", "**The steps do not all end in the same state** (the number of lifted "
                   "regions differs, column 3): a change across such a step compares two "
-                  "different minima, not one modelling choice."]
+                  "different minima, not one modelling choice. Steps that change it:", ""]
+        lines += [f"- {c['step']}: {c['lifted_regions'][0]} → {c['lifted_regions'][1]} "
+                  "lifted regions" + (" (started from the previous step's penalty plate, "
+                                      "`fem.start = \"penalty\"`, and still a different "
+                                      "state)" if c["penalty_start"] else "")
+                  for c in b["state_changes"]]
     lines += ["", "## Values", "", row(["step", *names]), row(["---"] * (len(names) + 1))]
     for st in b["steps"]:
         lines.append(row([st["name"], *(fmt(st["values"][n], 4) for n in names)]))
