@@ -141,6 +141,8 @@ class FvKAssembler:
                        + KG * np.einsum("iabeq,jabeq,eq->eij", cofH, HW, dx, optimize=True))
         self.f_q = pressure * np.einsum("ieq,eq->ie", VW, dx)
         self.pressure = pressure
+        self._w_const = _constant_dofs(basis)[self.dofs[self.iw]]  # (nw, E)
+        self._w_count = self._w_const.sum(axis=0)
         # element-major copies for the tangent, sqrt(dx) folded in (state-free):
         # G_a (E, nw, Q) the w gradients, Gr (E, nw, 2Q) both side by side (a
         # copy, not views of Gr's halves: the compiled passes over strided views
@@ -204,15 +206,23 @@ class FvKAssembler:
         _contract_functions(self.GW, xw, gW)
         E = 0.5 * (gU + np.swapaxes(gU, 0, 1)) + 0.5 * gW[:, None] * gW[None, :]
         N = self._stress(E)
-        # the bending forces K_bend x_w (ie): the gradient's, and the energy's with x_w
-        Kw = np.matmul(self.K_bend, xw.T[:, :, None])[:, :, 0].T
+        # the bending forces K_bend x_w (ie), the gradient's, and the energy's
+        # 1/2 x_w . K_bend x_w, of w less each element's mean height: K_bend
+        # annihilates a constant, but the punch's small elements (rho / 10) carry
+        # value dofs of the push's height (~3 a) in entries of ~D / l^2, and the
+        # quadratic form's cancelling sum of those lost ~1e-8 of the energy
+        Kw = np.matmul(self.K_bend, self._relative_w(xw).T[:, :, None])[:, :, 0].T
         return xu, xw, gW, E, N, Kw
+
+    def _relative_w(self, xw):
+        """Element w dofs (nw, E) less the element's mean height (its value dofs')."""
+        return xw - self._w_const * ((self._w_const * xw).sum(axis=0) / self._w_count)
 
     def energy(self, x):
         """(stretch, bend, pressure work) energies."""
         xu, xw, gW, E, N, Kw = self.fields(x)
         stretch = 0.5 * np.einsum("abeq,abeq,eq->", N, E, self.dx)
-        bend = 0.5 * float(np.einsum("ie,ie->", xw, Kw))
+        bend = 0.5 * float(np.einsum("ie,ie->", self._relative_w(xw), Kw))
         load = -float(np.einsum("ie,ie->", self.f_q, xw)) if self.pressure else 0.0
         return float(stretch), float(bend), load
 
@@ -529,6 +539,17 @@ class RimPotential:
                     _scatter_element_blocks(K, self.pos, g["cells"][part], slot, n, data)
 
         return scatter
+
+
+def _constant_dofs(basis) -> np.ndarray:
+    """The dofs (N,) of the state u = 0, w = 1 of a mixed (u, w) basis: 1 at w's
+    value dofs, 0 at its derivative dofs and at u's (the L2 projection of 1,
+    rounded: every element here has point-value and derivative dofs)."""
+    _, bw = basis.split_bases()
+    _, iw = basis.split_indices()
+    out = np.zeros(basis.N)
+    out[iw] = np.round(l2_project(bw, lambda x: np.ones_like(x[0])))
+    return out
 
 
 def l2_project(basis, f, backend: str = "auto") -> np.ndarray:

@@ -336,3 +336,27 @@ def test_chord_steps_where_the_fold_slides_on_a_large_plate(monkeypatch):
     solve_plate(mesh, immovable.model, plate=immovable, maxiter=2)
     solve_plate(mesh, model, plate=plate, maxiter=2, max_chord=7)
     assert seen == [0, fp.CHORD_STEPS, 0, 7]
+
+
+def test_the_bending_energy_resolves_a_high_push_on_small_elements():
+    # a thin plate (D = 1.6e-6, the paper's geometry at h/R = 1e-4) with the punch's
+    # small elements (l ~ 4e-4) lifted to w ~ 3.6: K_bend annihilates a constant,
+    # but as the quadratic form of the dofs themselves the bending energy lost
+    # ~1e-8 of itself to round-off (f(x + d) - f(x) off g.d by ~1e-12 at |d| ~
+    # 1e-14), and Newton's line search stalled on that noise
+    from fem.plate import FvKPlate
+
+    mesh = sheet_mesh("disk", 6.0, None, 1.0, core_size=4e-4, push_radius=4e-3)
+    plate = FvKPlate(mesh, PlateModel(young_2d=1.15, poisson=NU, bending=1.6e-6))
+    x = np.zeros(plate.N)
+    iw = plate.basis.split_indices()[1]
+    # a cone of slope 0.1 lifted by the push's height 3.6 a
+    x[iw] = plate.basis.split_bases()[1].project(
+        lambda p: 3.6 + 0.1 * np.sqrt(p[0] ** 2 + p[1] ** 2 + 1e-4))
+    fun = plate.objective(x)
+    y = x[plate.free]
+    f0, g = fun(y, 1)
+    d = np.random.default_rng(0).standard_normal(y.size) * 1e-12
+    # g.d = 2.9e-15; the stretching energy's own round-off (eps f ~ 4e-19) is the
+    # floor of the difference (measured before: off by 4e-14, the wrong sign)
+    assert fun(y + d, 0) - f0 == pytest.approx(float(g @ d), rel=1e-2, abs=0)
