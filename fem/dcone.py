@@ -458,6 +458,7 @@ def _adapt(p: SceneParams, mat: dict, res, history: list, callback, full: float,
         # stiffened with each level's rim elements (fem.rim_stiffness's rule)
         new, k_rim = _stage_plate(p, mat, first_rim, 1.0, lmesh, None)
         x0 = transfer(res.plate, res.x, new)
+        _release(res)
         best, nit, chords, _ = _best_of_starts(p, new, lmesh, [x0], [None], callback, full)
         seconds = time.perf_counter() - t0
         history.append(dict(mesh_size=None, level=k, dofs=int(new.N), iterations=nit,
@@ -468,6 +469,8 @@ def _adapt(p: SceneParams, mat: dict, res, history: list, callback, full: float,
         if not best.success:
             # the last converged level stands; the failed one is reported
             failed = dict(level=k, dofs=int(new.N), message=str(best.message))
+            del new, best
+            _restore(res)
             break
         res = best
         levels.append(record(k, res, seconds, nit))
@@ -482,6 +485,22 @@ def _adapt(p: SceneParams, mat: dict, res, history: list, callback, full: float,
         k_rim = res.plate.model.rim_stiffness
     return res, dict(tolerance=tol, met=met, max_levels=p.mesh.max_levels, levels=levels,
                      errors=errors, summary=summary, failed_level=failed), k_rim
+
+
+def _release(res) -> None:
+    """Let go of a solved level's plate and Newton factor while the next level
+    solves (two Argyris plates and a factor at once set the ladder's peak
+    memory), keeping the mesh and model that rebuild it (:func:`_restore`)."""
+    res.factorization = None
+    res.plate_source = (res.plate.mesh, res.plate.model)
+    res.plate = None
+
+
+def _restore(res) -> None:
+    """Rebuild the plate :func:`_release` let go of (the level stands as the result)."""
+    from fem.plate import FvKPlate
+
+    res.plate = FvKPlate(*res.plate_source)
 
 
 def _adapt_summary(errors: dict, tol: float, met: bool, levels: int) -> str:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+POINT_BLOCK = 100_000  # points evaluated at once by field_at
+
 
 def triangle_finder(skmesh):
     """Point location on a triangle mesh: matplotlib's trapezoid map, O(log M) a point.
@@ -70,7 +72,11 @@ def field_at(basis, dofs: np.ndarray, mirror: bool = False, finder=None):
         q = np.array(points, dtype=float)
         flip = q[1] < 0 if mirror else np.zeros(q.shape[1], dtype=bool)
         q[1, flip] *= -1
-        v = (point_values(basis, q, finder) @ dofs).reshape(-1, q.shape[1])
+        # in blocks: the evaluation matrix and the basis tables behind it take
+        # ~0.5 kB a point (an Argyris w), the ladder's peak memory in one piece
+        blocks = [q[:, i:i + POINT_BLOCK] for i in range(0, max(q.shape[1], 1), POINT_BLOCK)]
+        v = np.concatenate([(point_values(basis, b, finder) @ dofs).reshape(-1, b.shape[1])
+                            for b in blocks], axis=1)
         if len(v) == 2:
             v[1, flip] *= -1
         return v

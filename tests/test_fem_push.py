@@ -143,3 +143,24 @@ def test_core_grading_sizes_grow_linearly_from_the_push():
     assert len(t) > 2 * len(coarse.triangles)
     with pytest.raises(ValueError, match=r"fem.core_grading must be positive, got 0.0"):
         sheet_mesh("disk", 10.0, None, 2.0, core_grading=0.0)
+
+
+def test_fields_are_evaluated_alike_in_blocks(monkeypatch):
+    # field_at evaluates POINT_BLOCK points at a time (the transfer's peak memory):
+    # the values do not depend on the blocks, point for point
+    import fem.points as fp
+    from fem.mesh import sheet_mesh
+    from fem.plate import FvKPlate, PlateModel
+
+    plate = FvKPlate(sheet_mesh("disk", 5.0, None, 1.0),
+                     PlateModel(young_2d=1.0, poisson=0.3, bending=1e-3))
+    bw = plate.basis.split_bases()[1]
+    dofs = bw.project(lambda p: np.sin(p[0]) * np.cos(0.5 * p[1]))
+    pts = np.random.default_rng(0).uniform(-3, 3, (2, 50))
+    whole = fp.field_at(bw, dofs)(pts)
+    monkeypatch.setattr(fp, "POINT_BLOCK", 7)
+    assert np.array_equal(fp.field_at(bw, dofs)(pts), whole)
+    assert whole.shape == (1, 50)
+    # the field itself, to the Morley projection's error at 1 a elements (O(h^2) of
+    # the field's curvature: measured 4e-3)
+    assert np.allclose(whole[0], np.sin(pts[0]) * np.cos(0.5 * pts[1]), atol=1e-2)
