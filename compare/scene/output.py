@@ -17,16 +17,22 @@ import numpy as np
 PACKAGES = ("numpy", "scipy", "meshio", "gmsh", "scikit-fem", "pydantic", "pypardiso", "cholespy")
 
 
+def package_versions(names) -> dict:
+    """name -> installed version of each package (None where it is not installed)."""
+    out = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
 def provenance() -> dict:
     """Version, git commit, package versions, machine and time of a run."""
     import dcone
 
-    versions = {}
-    for name in PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
+    versions = package_versions(PACKAGES)
     commit = None
     try:
         here = Path(__file__).resolve().parent

@@ -458,15 +458,9 @@ THREAD_VARIABLES = ("MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"
 
 
 def _versions(*names) -> dict:
-    from importlib import metadata
+    from compare.scene.output import package_versions
 
-    out = {}
-    for name in names:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
+    return package_versions(names)
 
 
 def _cpu() -> str | None:
