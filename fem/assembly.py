@@ -141,7 +141,7 @@ class FvKAssembler:
                        + KG * np.einsum("iabeq,jabeq,eq->eij", cofH, HW, dx, optimize=True))
         self.f_q = pressure * np.einsum("ieq,eq->ie", VW, dx)
         self.pressure = pressure
-        self._w_const = _constant_dofs(basis)[self.dofs[self.iw]]  # (nw, E)
+        self._w_const = constant_dofs(basis)[self.dofs[self.iw]]  # (nw, E)
         self._w_count = self._w_const.sum(axis=0)
         # element-major copies for the tangent, sqrt(dx) folded in (state-free):
         # G_a (E, nw, Q) the w gradients, Gr (E, nw, 2Q) both side by side (a
@@ -184,7 +184,8 @@ class FvKAssembler:
 
     def fields(self, x):
         """Element values of x, grad w, the strain E and the stress N at the
-        quadrature points, and the bending forces K_bend x_w; kept for the last
+        quadrature points, the bending forces K_bend x_w and the w dofs they are
+        taken of (each element's less its mean height); kept for the last
         x (a Newton evaluation asks for energy, gradient and tangent at one
         state: one computation, not three)."""
         if self._last is not None and np.array_equal(self._last[0], x):
@@ -211,8 +212,9 @@ class FvKAssembler:
         # annihilates a constant, but the punch's small elements (rho / 10) carry
         # value dofs of the push's height (~3 a) in entries of ~D / l^2, and the
         # quadratic form's cancelling sum of those lost ~1e-8 of the energy
-        Kw = np.matmul(self.K_bend, self._relative_w(xw).T[:, :, None])[:, :, 0].T
-        return xu, xw, gW, E, N, Kw
+        xr = self._relative_w(xw)
+        Kw = np.matmul(self.K_bend, xr.T[:, :, None])[:, :, 0].T
+        return xu, xw, gW, E, N, Kw, xr
 
     def _relative_w(self, xw):
         """Element w dofs (nw, E) less the element's mean height (its value dofs')."""
@@ -220,14 +222,14 @@ class FvKAssembler:
 
     def energy(self, x):
         """(stretch, bend, pressure work) energies."""
-        xu, xw, gW, E, N, Kw = self.fields(x)
+        xu, xw, gW, E, N, Kw, xr = self.fields(x)
         stretch = 0.5 * np.einsum("abeq,abeq,eq->", N, E, self.dx)
-        bend = 0.5 * float(np.einsum("ie,ie->", self._relative_w(xw), Kw))
+        bend = 0.5 * float(np.einsum("ie,ie->", xr, Kw))
         load = -float(np.einsum("ie,ie->", self.f_q, xw)) if self.pressure else 0.0
         return float(stretch), float(bend), load
 
     def gradient(self, x):
-        xu, xw, gW, E, N, Kw = self.fields(x)
+        xu, xw, gW, E, N, Kw, _ = self.fields(x)
         Ndx = N * self.dx  # N is symmetric, so N : sym(grad phi_u) = N_ab d_b phi_a
         ru = np.empty(xu.shape)
         for a in range(2):
@@ -263,7 +265,7 @@ class FvKAssembler:
         """
         if len(extra_blocks) != self.n_extra:
             raise ValueError(f"{len(extra_blocks)} extra blocks for {self.n_extra} extra terms")
-        xu, xw, gW, E, N, Kw = self.fields(x)
+        xu, xw, gW, E, N, Kw, _ = self.fields(x)
         c, nu = self.c, self.nu
         G0, G1, Gr = self._G[0], self._G[1], self._Gr  # (E, nw, Q), (E, nw, 2Q)
         n_e, n_w, Q = G0.shape
@@ -541,7 +543,7 @@ class RimPotential:
         return scatter
 
 
-def _constant_dofs(basis) -> np.ndarray:
+def constant_dofs(basis) -> np.ndarray:
     """The dofs (N,) of the state u = 0, w = 1 of a mixed (u, w) basis: 1 at w's
     value dofs, 0 at its derivative dofs and at u's (the L2 projection of 1,
     rounded: every element here has point-value and derivative dofs)."""

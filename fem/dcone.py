@@ -237,7 +237,7 @@ def _penalty_start(p: SceneParams, mat: dict, new, lmesh, level: float, fraction
     """
     from dataclasses import replace
 
-    from fem.assembly import l2_project
+    from fem.assembly import constant_dofs
 
     t0 = time.perf_counter()
     pp = replace(p, rim=replace(p.rim, model="penalty"))
@@ -245,10 +245,7 @@ def _penalty_start(p: SceneParams, mat: dict, new, lmesh, level: float, fraction
     x0s, widths = _stage_starts(pp, pen, None, None, False, fraction)
     best, iterations, chords, starts = _best_of_starts(pp, pen, lmesh, x0s, widths,
                                                        callback, full)
-    x0 = np.array(best.x, dtype=float)
-    _, bw = new.basis.split_bases()
-    _, iw = new.basis.split_indices()
-    x0[iw] += l2_project(bw, lambda q: np.full(q[0].shape, -p.rim.distance))
+    x0 = np.array(best.x, dtype=float) - p.rim.distance * constant_dofs(new.basis)
     x0[new.centre_w] = new.model.deflection
     record = dict(stage="penalty start", rim_model="penalty", mesh_size=level,
                   dofs=int(pen.N), iterations=iterations, chord_steps=chords,

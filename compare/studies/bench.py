@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from compare.scene.config import load_scene
-from compare.scene.output import atomic_write_text, provenance
+from compare.scene.output import atomic_write_text, package_versions, provenance
 from compare.scene.report import json_ready
 from compare.scene.run import run_scene
 
@@ -457,12 +457,6 @@ def plate_peer_precision(sizes=None, elements=None, peer: bool | None = None) ->
 THREAD_VARIABLES = ("MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
 
 
-def _versions(*names) -> dict:
-    from compare.scene.output import package_versions
-
-    return package_versions(names)
-
-
 def _cpu() -> str | None:
     """The processor's model name (Linux), for the timings' record."""
     try:
@@ -482,7 +476,7 @@ def plate_peer_record(sizes=None, elements=None, peer: bool | None = None) -> di
     elements = list(PEER_ELEMENTS if elements is None else elements)
     study = plate_peer_precision(sizes, elements, peer)
     return json_ready(dict(sizes=sizes, elements=elements, **study, provenance=provenance(),
-                           peer_packages=_versions("ngsolve", "netgen-mesher"), cpu=_cpu(),
+                           peer_packages=package_versions(("ngsolve", "netgen-mesher")), cpu=_cpu(),
                            threads={k: os.environ.get(k) for k in THREAD_VARIABLES}))
 
 
