@@ -35,6 +35,17 @@ def test_boundary_form_gives_region_areas(r_range, theta, area):
     assert got == pytest.approx(area, rel=2e-5)
 
 
+def test_interior_sector_band_of_the_boundary_form():
+    # K = 1: the band inside the sheet is the annular sector 20 s <= r < 0.9 x the
+    # hexagon's inscribed radius 5 sqrt 3 (59 s lies past the edge), pi / 3 wide
+    R = 10.0
+    out = continuum_region_integrals(identity, R, 17.0, HEX, spacing=0.01)
+    r1, r2 = 20 * R / 38, 0.9 * 5 * np.sqrt(3)
+    assert out["sector_band_interior"]["int_K"] == pytest.approx(np.pi / 6 * (r2**2 - r1**2),
+                                                                 rel=2e-5)
+    assert out["sector_band_interior"]["int_abs_K"] is None  # no per-triangle |K| given
+
+
 def test_clipped_sector_and_orientation():
     # a sector reaching past the outline is clipped to it: the union of the four
     # quarter sectors is the whole hexagon, whatever the axis

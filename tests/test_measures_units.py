@@ -198,3 +198,87 @@ def test_rim_band_is_the_deficit_sum_over_the_area_sum():
     assert got["K"] == pytest.approx(d[sel].sum() / A[sel].sum(), rel=1e-14)
     empty = rim_band(d, A, r, side, float("nan"), 1.5)
     assert empty["vertices"] == 0 and np.isnan(empty["K"])
+
+
+def bump_and_edge_bend(reference, centre, radius, amplitude, r_bend, bend):
+    """A flat sheet with a compact bump w = A (1 - rho^2 / b^2)^3 (rho < b about
+    ``centre``) and an axisymmetric bend w = B (r - r_bend)^2 beyond ``r_bend``.
+
+    A compact bump in a flat sheet has int K = 0 exactly (Gauss-Bonnet: the
+    slope vanishes on a loop round it), and so have the deficits of any vertex
+    set holding every triangle it deforms (the triangles the set's edge cuts are
+    rigid): its int |K| is not 0. The bend puts K > 0 next to the free edge only.
+    """
+    ref = np.asarray(reference, dtype=float)
+    rho2 = ((ref[:, :2] - centre) ** 2).sum(axis=1) / radius**2
+    r = np.hypot(ref[:, 0], ref[:, 1])
+    z = np.where(rho2 < 1, amplitude * (1 - rho2) ** 3, 0.0) + \
+        np.where(r > r_bend, bend * (r - r_bend) ** 2, 0.0)
+    return np.column_stack([ref[:, :2], z])
+
+
+def test_interior_sector_band_stops_inside_the_free_edge():
+    from compare.measures.dcone import inscribed_radius, interior_sector_band
+
+    for n, a in ((30, 1.0), (60, 0.5)):  # the hexagon of side 30 at two spacings
+        lat = lattice.hexagon(n, a)
+        assert inscribed_radius(lat.points, lat.triangles) == pytest.approx(
+            15 * np.sqrt(3), rel=1e-12)
+    # the paper's sheet: 59 s lies past the edge (R_p sqrt(3)/2 = 51.96), so the band
+    # stops at 0.9 of it; a sheet large enough keeps the paper's 59 s
+    assert interior_sector_band(1.0, 60 * np.sqrt(3) / 2) == (
+        (20.0, pytest.approx(0.9 * 60 * np.sqrt(3) / 2, rel=1e-15)), (5 * np.pi / 6,
+                                                                     7 * np.pi / 6))
+    assert interior_sector_band(2.0, 200.0)[0] == (40.0, 118.0)
+
+
+def test_locality_inside_the_sheet_leaves_the_edge_layer_out():
+    # the paper's sheet (R_p = 60, R = 38): a compact bump inside the sector band
+    # (int K = 0 exactly) and K > 0 only beyond r = 48, past the interior band's
+    # 0.9 x 51.96 = 46.77 but inside the paper's 59
+    from compare.measures.curvature import region_integrals
+    from compare.measures.dcone import paper_regions, sector_band_interior
+
+    lat = lattice.hexagon(60)
+    centre = np.array([-33.0, 0.0])  # the middle of the sector, theta = pi
+    x = bump_and_edge_bend(lat.points, centre, 7.0, 0.3, 48.0, 0.01)
+    d = angle_deficit(lat.points, x, lat.triangles)
+    inner = sector_band_interior(d, lat.points, lat.triangles, 38.0, 0.0)
+    bump = ((lat.points[:, :2] - centre) ** 2).sum(axis=1) < 8.0**2
+    assert inner["r_max"] == pytest.approx(0.9 * 30 * np.sqrt(3), rel=1e-12)
+    assert inner["int_abs_K"] == pytest.approx(np.abs(d[bump]).sum(), rel=1e-12)
+    assert inner["int_abs_K"] > 1e-3
+    assert abs(inner["int_K"]) < 1e-13  # Gauss-Bonnet, to round-off
+    assert inner["locality"] < 1e-10
+    # the paper's band reaches the bend by the edge: its ratio is the edge's
+    band = region_integrals(d, lat.points, *paper_regions(1.0)["sector_band"], 0.0)
+    assert abs(band["int_K"]) / band["int_abs_K"] > 0.1  # 0.26
+    # dcone_measures reports the same band at its own buckled axis
+    m = dcone_measures(lat.points, x, lat.triangles, 38.0, EPS)
+    c = m["curvature"]
+    own = sector_band_interior(d, lat.points, lat.triangles, 38.0,
+                               m["buckled_axis_deg"] or 0.0)
+    assert c["sector_band_interior"] == {"int_K": own["int_K"], "int_abs_K": own["int_abs_K"]}
+    assert c["sector_band_interior_r_max"] == own["r_max"]
+    assert c["locality_sector_interior"] == pytest.approx(own["locality"], rel=1e-15,
+                                                          nan_ok=True)
+
+
+def test_interior_sector_band_integrates_a_known_curvature():
+    # z = r^2 / (2 rho) over the paper's sheet: int K over the band 20 <= r < 46.77,
+    # theta in [5 pi / 6, 7 pi / 6], is the Gauss map's area (pi / 3) (cos psi1 - cos
+    # psi2), tan psi = r / rho
+    lat = lattice.hexagon(60)
+    rho = 80.0
+    r = np.hypot(lat.points[:, 0], lat.points[:, 1])
+    x = np.column_stack([lat.points[:, :2], r**2 / (2 * rho)])
+    from compare.measures.dcone import sector_band_interior
+
+    got = sector_band_interior(angle_deficit(lat.points, x, lat.triangles), lat.points,
+                               lat.triangles, 38.0, 17.0)
+    r2 = 0.9 * 30 * np.sqrt(3)
+    exact = np.pi / 3 * (np.cos(np.arctan(20 / rho)) - np.cos(np.arctan(r2 / rho)))
+    assert got["r_max"] == pytest.approx(r2, rel=1e-12)
+    assert got["int_K"] == pytest.approx(exact, rel=1e-2)  # the selection's staircase: 0.36 %
+    assert got["int_abs_K"] == pytest.approx(got["int_K"], rel=1e-12)  # K > 0 throughout
+    assert got["locality"] == pytest.approx(1.0, rel=1e-12)

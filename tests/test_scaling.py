@@ -282,10 +282,42 @@ def test_full_spec_rows_report_and_figure_from_recorded_results(tmp_path):
     fig = scaling_figure(summary)
     axes = fig.get_axes()
     assert len(axes) == len(MEASURES) + 1 >= 8
-    assert [a.get_title()[:3] for a in axes] == [f"({c})" for c in "abcdefgh"]
+    assert [a.get_title()[:3] for a in axes] == [f"({c})" for c in "abcdefghi"]
     assert all(a.get_xlabel() == "h / R" and a.get_ylabel() for a in axes)
     legend = [t.get_text() for t in axes[1].get_legend().get_texts()]
     assert {"lattice R_p = 60", "lattice R_p = 120", "fem", "fem, not fitted"} <= set(legend)
+
+
+def test_a_measure_a_stored_result_predates_is_read_from_its_surface(tmp_path):
+    # a run recorded before locality_sector_interior: collect computes it from the
+    # run's surface.vtu (no solve), as dcone_measures would; a recorded value is kept
+    import lattice
+    from compare.measures.curvature import angle_deficit
+    from compare.measures.dcone import sector_band_interior
+    from compare.scene.output import write_surface
+    from compare.scene.sweep import point_hash
+
+    pts = scaling_points(dict(preset="paper", lattice_h=[0.1, 0.05], fem_h_over_R=[]))
+    lat = lattice.hexagon(60)
+    r = np.hypot(lat.points[:, 0], lat.points[:, 1])
+    bump = 0.3 * np.exp(-((lat.points[:, 0] + 33.0) ** 2 + lat.points[:, 1] ** 2) / 9.0)
+    x = np.column_stack([lat.points[:, :2], r**2 / 160.0 + bump])
+    for (_, scene), recorded in zip(pts, (None, 0.5), strict=True):
+        curv = dict.fromkeys(MEASURES, 1.0)
+        if recorded is None:
+            del curv["locality_sector_interior"]
+        else:
+            curv["locality_sector_interior"] = recorded
+        d = tmp_path / point_hash(scene)
+        _fake_run(d, dict(lifted_regions=1, buckled_axis_deg=12.0, curvature=curv))
+        write_surface(d / SURFACE, x, lat.triangles, dict(reference=lat.points))
+    rows = collect(pts, tmp_path)
+    want = sector_band_interior(angle_deficit(lat.points, x, lat.triangles), lat.points,
+                                lat.triangles, 38.0, 12.0)["locality"]
+    assert 0.05 < want < 0.95  # the bump's K of both signs and the bowl's K > 0
+    assert rows[0]["locality_sector_interior"] == pytest.approx(want, rel=1e-12)
+    assert rows[1]["locality_sector_interior"] == 0.5
+    assert rows[0]["locality_sector"] == 1.0
 
 
 def test_the_command_prints_both_verdicts_and_the_unmet_ladders(tmp_path, monkeypatch):

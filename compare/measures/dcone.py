@@ -31,12 +31,123 @@ SECTOR = (5 * np.pi / 6, 7 * np.pi / 6)  # around OP, 5 pi / 6 from the buckled 
 # scale R: width^4 ~ h^2 R^2), so with c = 1 the band spans that layer at every
 # h and R and its width does not depend on the mesh.
 RIM_BAND_HALF_WIDTH = 1.0
+# The interior sector band ends at this fraction of the apex's distance to the free
+# edge. A free edge carries its own layer of Gaussian curvature: M_nn = 0 for the
+# energy (D/2)(tr kappa)^2 + kappa_G det kappa gives kappa_nn = -(1 + kappa_G/D) kappa_tt,
+# so K = -(1 + kappa_G/D) kappa_tt^2 - kappa_ns^2 on the edge, of a sign set by the
+# Gaussian modulus (positive for the lattice's -4D/3, negative for the continuum
+# -(2/3)D) and not by the d-cone's compensation. The paper's sector band (r < 59 s =
+# 1.55 R) runs into that layer on the paper's sheet (edge at R_p sqrt(3)/2 = 1.37 R);
+# stopped at 0.9 of the edge distance it keeps 0.14 R (5 a at R = 38) clear of the
+# edge, about the layer's width sqrt(h / |kappa_tt|) (a shell's edge bending layer,
+# kappa_tt ~ epsilon / r) at h/R = 1.3e-3 (docs/models.md, "Thickness scaling").
+INTERIOR_FRACTION = 0.9
 
 
 def paper_regions(s: float) -> dict:
     """The paper's regions scaled by s = R / 38: name -> (r_range, theta_range or None)."""
     return dict(sector_band=((20 * s, 59 * s), SECTOR), core=((0.0, 20 * s), None),
                 rim_region=((20 * s, 50 * s), None), edge_region=((50 * s, np.inf), None))
+
+
+def inscribed_radius(reference, triangles) -> float:
+    """The distance from the apex (the material origin) to the sheet's free edge.
+
+    The radius of the largest disk about the apex inside the sheet: R_p sqrt(3)/2
+    on the hexagon of side R_p, the radius on a disk (its polygon's, on a mesh).
+
+    Parameters
+    ----------
+    reference : (N, 2|3) array
+        Material positions (a).
+    triangles : (M, 3) int array
+
+    Returns
+    -------
+    float
+        The smallest distance (a) from the origin to an edge of one triangle only.
+    """
+    tri = np.asarray(triangles, dtype=np.int64)
+    edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+    edges, count = np.unique(edges, axis=0, return_counts=True)
+    ref = np.asarray(reference, dtype=float)[:, :2]
+    a, b = ref[edges[count == 1, 0]], ref[edges[count == 1, 1]]
+    d = b - a
+    t = np.clip(-np.einsum("ij,ij->i", a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + t[:, None] * d, axis=1)))
+
+
+def interior_sector_band(s: float, r_edge: float) -> tuple:
+    """The sector band inside the sheet: the paper's sector band stopped at
+    :data:`INTERIOR_FRACTION` of the apex's distance to the free edge.
+
+    Parameters
+    ----------
+    s : float
+        R / 38.
+    r_edge : float
+        The apex's distance to the free edge (a), :func:`inscribed_radius`.
+
+    Returns
+    -------
+    r_range, theta_range : tuple
+        r in [20 s, max(20 s, min(59 s, INTERIOR_FRACTION r_edge))) (a), theta in
+        :data:`SECTOR` (rad from the buckled axis).
+    """
+    r_max = max(20 * s, min(59 * s, INTERIOR_FRACTION * r_edge))
+    return (20 * s, r_max), SECTOR
+
+
+def sector_band_interior(deficit, reference, triangles, R, axis_deg) -> dict:
+    r"""The sector band inside the sheet (:func:`interior_sector_band`) and its locality.
+
+    .. math::
+
+        \int K = \sum_{i \in S} \delta_i, \qquad \int |K| = \sum_{i \in S} |\delta_i|,
+        \qquad \text{locality} = |\int K| / \int |K|
+
+    over the vertices S with 20 s <= r < min(59 s, 0.9 r_edge) and theta in
+    [5 pi/6, 7 pi/6] from the buckled axis: the paper's sector band without the
+    free edge's layer, whose K depends on the Gaussian modulus.
+
+    Parameters
+    ----------
+    deficit : (N,) array
+        Angle deficits (rad), :func:`compare.measures.curvature.angle_deficit`.
+    reference : (N, 2|3) array
+        Material positions (a).
+    triangles : (M, 3) int array
+    R : float
+        Rim radius (a); s = R / 38.
+    axis_deg : float
+        Buckled axis (material polar angle, degrees).
+
+    Returns
+    -------
+    dict
+        ``int_K``, ``int_abs_K`` (dimensionless), ``r_max`` (the band's outer
+        radius, a) and ``locality`` (nan for an empty band).
+    """
+    r_range, th = interior_sector_band(R / PAPER_R, inscribed_radius(reference, triangles))
+    reg = region_integrals(deficit, reference, r_range, th, axis_deg)
+    return dict(int_K=reg["int_K"], int_abs_K=reg["int_abs_K"], r_max=float(r_range[1]),
+                locality=locality(reg))
+
+
+def locality(region: dict) -> float:
+    """The locality ratio |int K| / int |K| of a region integral (nan if int |K| = 0).
+
+    Parameters
+    ----------
+    region : dict
+        ``int_K`` and ``int_abs_K`` (:func:`compare.measures.curvature.region_integrals`).
+
+    Returns
+    -------
+    float
+        0 when the region's positive and negative K cancel, 1 when K has one sign.
+    """
+    return abs(region["int_K"]) / region["int_abs_K"] if region["int_abs_K"] else float("nan")
 
 
 def K0(epsilon: float, R: float) -> float:
@@ -140,6 +251,14 @@ def rim_band(deficit, area, r, contact_side, r_contact, half_width) -> dict:
     a = float(area[band].sum())
     return dict(K=float(deficit[band].sum()) / a if a > 0 else float("nan"),
                 vertices=int(band.sum()))
+
+
+def _interior_fields(band: dict) -> dict:
+    """The curvature block's fields of :func:`sector_band_interior`'s ``band``:
+    ``sector_band_interior`` {``int_K``, ``int_abs_K``}, ``sector_band_interior_r_max``
+    (a) and ``locality_sector_interior``."""
+    return dict(sector_band_interior=_pair(band), sector_band_interior_r_max=band["r_max"],
+                locality_sector_interior=band["locality"])
 
 
 def _scaled_measures(deficit, area, r, contact_side, curv, R, thickness, contact_gap) -> dict:
@@ -333,8 +452,8 @@ def dcone_measures(reference, deformed, triangles, R, epsilon, band_width=1.0,
         Crr_over_Ctt_rim=crr_ctt,
         negative_band_width=neg_width,
         core_radius=op["core_radius"],
-        locality_sector=abs(sector["int_K"]) / sector["int_abs_K"] if sector["int_abs_K"] else
-        float("nan"),
+        locality_sector=locality(sector),
+        **_interior_fields(sector_band_interior(deficit, ref, tri, R, axis)),
         scheme1_vs_deficit=agreement,
         regions_scaled_by=s,
     )
@@ -422,9 +541,11 @@ def continuum_region_integrals(slope, R, axis_deg, outline, reference=None, tria
     Returns
     -------
     dict
-        ``sector_band``, ``core``, ``rim_region``, ``edge_region`` each
-        {``int_K``, ``int_abs_K``}; ``bands`` [{``j``, ``int_K``, ``int_abs_K``}]
-        out to the outline's inscribed radius; ``boundary_form`` = True.
+        ``sector_band``, ``core``, ``rim_region``, ``edge_region`` and
+        ``sector_band_interior`` (:func:`interior_sector_band` at the outline's
+        inscribed radius) each {``int_K``, ``int_abs_K``}; ``bands`` [{``j``,
+        ``int_K``, ``int_abs_K``}] out to the outline's inscribed radius;
+        ``boundary_form`` = True.
 
     Notes
     -----
@@ -439,20 +560,25 @@ def continuum_region_integrals(slope, R, axis_deg, outline, reference=None, tria
     inscribed = float(np.min(np.abs(edge[:, 0] * outline[:, 1] - edge[:, 1] * outline[:, 0])
                              / np.linalg.norm(edge, axis=1)))
     nb = int(np.floor(inscribed / band_width))
+    # the sector band inside the sheet last, after the paper's regions and the disks
+    named_all = dict(named, sector_band_interior=interior_sector_band(R / PAPER_R, inscribed))
     shapes = [region_loops(rr, th, axis_deg, outline, spacing) for rr, th in named.values()] + \
         [region_loops((0.0, j * band_width), None, axis_deg, outline, spacing)
-         for j in range(1, nb + 1)]
+         for j in range(1, nb + 1)] + \
+        [region_loops(*named_all["sector_band_interior"], axis_deg, outline, spacing)]
     ik = continuum_region_integral(slope, shapes)
-    disk = np.concatenate([[0.0], ik[len(named):]])
+    disk = np.concatenate([[0.0], ik[len(named):-1]])
     if abs_K is None:
-        abs_region, abs_band = dict.fromkeys(named), {}
+        abs_region, abs_band = dict.fromkeys(named_all), {}
     else:
         # |K| per triangle, counted at its material centroid with the lattice's selections
         cen = np.asarray(reference, dtype=float)[np.asarray(triangles)][..., :2].mean(axis=1)
-        abs_region = _centroid_sums(abs_K, reference, triangles, named, axis_deg)
+        abs_region = _centroid_sums(abs_K, reference, triangles, named_all, axis_deg)
         abs_band = {b["j"]: b["int_K"] for b in band_integrals(abs_K, cen, band_width)}
     out = {k: {"int_K": float(ik[i]), "int_abs_K": abs_region[k]}
            for i, k in enumerate(named)}
+    out["sector_band_interior"] = {"int_K": float(ik[-1]),
+                                   "int_abs_K": abs_region["sector_band_interior"]}
     out["bands"] = [{"j": j, "int_K": float(disk[j] - disk[j - 1]),
                      "int_abs_K": abs_band.get(j, 0.0) if abs_K is not None else None}
                     for j in range(1, nb + 1)]

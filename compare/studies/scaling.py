@@ -18,7 +18,10 @@ plate: only those whose ladder met ``fem.tolerance``), for
 - the width of the negative-K band at the rim, and over sqrt(h R),
 - the core radius |z_fit(0) − z(0)| / |slope| (expected ∝ h^{1/3} R^{2/3}), and
   over R,
-- the locality ratio |∫_band K| / ∫_band |K| over the sector band.
+- the locality ratio |∫_band K| / ∫_band |K| over the sector band, and over
+  the sector band inside the sheet (stopped at 0.9 of the edge distance, clear
+  of the free edge's layer of K; recomputed from a run's surface.vtu when its
+  result.json predates it, :func:`surface_measures`).
 
 The core computes and fits; :func:`write_scaling` writes ``scaling.json``,
 ``scaling.csv``, ``scaling.png`` and ``report.md``.
@@ -33,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from compare.scene.config import load_scene
+from compare.scene.output import SURFACE
 from compare.scene.report import get_path
 from compare.scene.sweep import point_hash, point_status
 
@@ -44,6 +48,7 @@ MEASURES = {
     "core_radius": ("curvature", "core_radius"),
     "core_radius_over_R": ("curvature", "core_radius_over_R"),
     "locality_sector": ("curvature", "locality_sector"),
+    "locality_sector_interior": ("curvature", "locality_sector_interior"),
 }
 LABELS = {
     "K_rim_over_K0": "|K_rim| / K0 (nearest vertex)",
@@ -53,7 +58,11 @@ LABELS = {
     "core_radius": "core radius (a)",
     "core_radius_over_R": "core radius / R",
     "locality_sector": "|∫K| / ∫|K| (sector band)",
+    "locality_sector_interior": "|∫K| / ∫|K| (sector band inside the sheet)",
 }
+#: the measures :func:`collect` recomputes from a run's surface.vtu when its
+#: result.json predates them (:func:`surface_measures`)
+SURFACE_MEASURES = ("locality_sector_interior",)
 #: the measures the verdict on the two published claims is given for
 CLAIM_MEASURES = ("K_rim_over_K0", "K_rim_band_over_K0")
 MODELS = ("lattice", "fem")
@@ -445,11 +454,58 @@ def _result_fields(res: dict) -> dict:
     return out
 
 
+def surface_measures(directory: Path, res: dict, R: float) -> dict:
+    """The measures of :data:`SURFACE_MEASURES` from a finished run's stored surface.
+
+    No solve: the angle deficits of ``surface.vtu`` (deformed points, triangles,
+    point data ``reference``), the buckled axis of ``result.json`` and
+    :func:`compare.measures.dcone.sector_band_interior`, the rule
+    :func:`compare.measures.dcone.dcone_measures` applies to a new run.
+
+    Parameters
+    ----------
+    directory : Path
+        The run directory (``surface.vtu``).
+    res : dict
+        Its ``result.json`` (``buckled_axis_deg``; None counts as 0).
+    R : float
+        The rim radius (a).
+
+    Returns
+    -------
+    dict
+        ``locality_sector_interior``.
+    """
+    import meshio
+
+    from compare.measures.curvature import angle_deficit
+    from compare.measures.dcone import sector_band_interior
+
+    m = meshio.read(Path(directory) / SURFACE)
+    ref, x, tri = m.point_data["reference"], m.points, m.cells_dict["triangle"]
+    band = sector_band_interior(angle_deficit(ref, x, tri), ref, tri, R,
+                                res.get("buckled_axis_deg") or 0.0)
+    return dict(locality_sector_interior=float(band["locality"]))
+
+
+def _read_point(d: Path, R: float) -> dict:
+    """A row's fields from the run directory ``d`` (:func:`_result_fields`), the
+    :data:`SURFACE_MEASURES` its result.json lacks recomputed from its surface."""
+    res = json.loads((d / "result.json").read_text())
+    out = _result_fields(res)
+    if any(out[k] is None for k in SURFACE_MEASURES) and (d / SURFACE).exists():
+        again = surface_measures(d, res, R)
+        out.update({k: again[k] for k in SURFACE_MEASURES if out[k] is None})
+    return out
+
+
 def collect(points: list, runs: Path) -> list[dict]:
     """One row per point: the params, hash, status, the plate's refinement, the
     result's measures and ladder (``adaptivity_met``, ``adaptivity_summary``,
     ``adaptivity_levels``, ``final_dofs``), ``fitted`` and ``not_fitted`` (the
-    reason, :func:`not_fitted_reason`)."""
+    reason, :func:`not_fitted_reason`). A measure of :data:`SURFACE_MEASURES`
+    that a stored result.json predates is recomputed from its surface.vtu
+    (:func:`surface_measures`): refitting a finished study needs no solve."""
     rows = []
     for params, scene in points:
         d = runs / point_hash(scene)
@@ -460,7 +516,7 @@ def collect(points: list, runs: Path) -> list[dict]:
                    adaptivity_summary=None, **dict.fromkeys(MEASURES))
         res_path = d / "result.json"
         if res_path.exists():
-            row.update(_result_fields(json.loads(res_path.read_text())))
+            row.update(_read_point(d, float(params["rim_radius"])))
         elif row["status"] == "failed":
             row["message"] = json.loads(d.with_name(d.name + ".failed.json").read_text())[
                 "error"]
