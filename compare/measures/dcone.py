@@ -32,15 +32,14 @@ SECTOR = (5 * np.pi / 6, 7 * np.pi / 6)  # around OP, 5 pi / 6 from the buckled 
 # h and R and its width does not depend on the mesh.
 RIM_BAND_HALF_WIDTH = 1.0
 # The interior sector band ends at this fraction of the apex's distance to the free
-# edge. A free edge carries its own layer of Gaussian curvature: M_nn = 0 for the
-# energy (D/2)(tr kappa)^2 + kappa_G det kappa gives kappa_nn = -(1 + kappa_G/D) kappa_tt,
-# so K = -(1 + kappa_G/D) kappa_tt^2 - kappa_ns^2 on the edge, of a sign set by the
-# Gaussian modulus (positive for the lattice's -4D/3, negative for the continuum
-# -(2/3)D) and not by the d-cone's compensation. The paper's sector band (r < 59 s =
-# 1.55 R) runs into that layer on the paper's sheet (edge at R_p sqrt(3)/2 = 1.37 R);
-# stopped at 0.9 of the edge distance it keeps 0.14 R (5 a at R = 38) clear of the
-# edge, about the layer's width sqrt(h / |kappa_tt|) (a shell's edge bending layer,
-# kappa_tt ~ epsilon / r) at h/R = 1.3e-3 (docs/models.md, "Thickness scaling").
+# edge. A free edge carries its own Gaussian curvature, which is not the d-cone's
+# compensation: a layer where M_nn = 0 gives K = -(1 + kappa_G/D) kappa_tt^2 -
+# kappa_ns^2, and the boundary vertices' deficits (the edge's change of geodesic
+# curvature), which the lattice and the plate's P1 surface do not carry alike. The
+# paper's sector band (r < 59 s = 1.55 R) runs into both on the paper's sheet (edge
+# at R_p sqrt(3)/2 = 1.37 R); stopped at 0.9 of the edge distance it keeps 0.14 R
+# (5 a at R = 38) clear of the edge, about the layer's width sqrt(h / |kappa_tt|)
+# (kappa_tt ~ epsilon / r) at h/R = 1.3e-3 (docs/models.md, "Thickness scaling").
 INTERIOR_FRACTION = 0.9
 
 
