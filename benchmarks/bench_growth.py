@@ -8,7 +8,11 @@ squares) and the peak memory as a line, base + per vertex x vertices (the
 form of the lattice's memory refusal, ``compare.scene.run``).
 
     python benchmarks/bench_growth.py --out benchmarks/results [--sides 30 60 120 240]
-        [--against TREE]
+        [--h-over-r X] [--against TREE]
+
+``--h-over-r`` sets h/R (default the paper's 0.102/38): the lattice is a thin
+plate only for h below its spacing, so R_p = 600 at R = 380 needs h/R < 2.6e-3;
+sizes where h would reach the spacing are refused before any solve.
 
 ``--against TREE`` also runs every size on the code in another checkout (e.g.
 a ``git worktree`` of the commit before a change), interleaved with this one's,
@@ -32,7 +36,7 @@ H_OVER_R = 0.102 / 38.0
 EPSILON = 0.095
 
 
-def one(side: int) -> dict:
+def one(side: int, h_over_R: float = H_OVER_R) -> dict:
     """Solve one size in this process; returns the record (peak memory included)."""
     import resource
     import time
@@ -43,7 +47,7 @@ def one(side: int) -> dict:
     from lattice.dcone import solve_dcone
 
     R = R_OVER_RP * side
-    h = H_OVER_R * R
+    h = h_over_R * R
     lat = lattice.hexagon(side)
     t0 = time.perf_counter()
     res = solve_dcone(lat, SceneParams.from_tables(
@@ -59,17 +63,22 @@ def one(side: int) -> dict:
                 energy=res.energy["total"])
 
 
-def run_size(side: int, timeout: float, tree: Path | None = None) -> dict:
+def run_size(side: int, timeout: float, tree: Path | None = None,
+             h_over_R: float = H_OVER_R) -> dict:
     """One size in a child process: this checkout's code, or ``tree``'s (its own
-    ``benchmarks/bench_growth.py --one``, its packages first on the path)."""
+    ``benchmarks/bench_growth.py --one``, its packages first on the path; an
+    h/R other than the default is passed as ``--h-over-r``, which that tree's
+    script must then know)."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1", OMP_NUM_THREADS="1")
     script = __file__
     if tree is not None:
         env["PYTHONPATH"] = str(tree)
         script = str(tree / "benchmarks" / "bench_growth.py")
     try:
-        p = subprocess.run([sys.executable, script, "--one", str(side)], env=env,
-                           capture_output=True, text=True, timeout=timeout)
+        cmd = [sys.executable, script, "--one", str(side)]
+        if h_over_R != H_OVER_R:
+            cmd += ["--h-over-r", repr(h_over_R)]
+        p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return dict(side=side, failed=f"timeout after {timeout:g} s")
     if p.returncode != 0:
@@ -113,6 +122,8 @@ def main():
     ap.add_argument("--sides", type=int, nargs="+", default=[30, 60, 120, 240])
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)  # child process
     ap.add_argument("--timeout", type=float, default=3600.0, help="seconds per size")
+    ap.add_argument("--h-over-r", type=float, default=H_OVER_R, dest="h_over_R",
+                    help="h/R of every size (default the paper's 0.102/38)")
     ap.add_argument("--against", type=Path, default=None,
                     help="another checkout to run every size on too, interleaved")
     args = ap.parse_args()
@@ -120,22 +131,27 @@ def main():
 
     keep_freed_memory()  # as the dcone command: no page faults on large temporaries
     if args.one is not None:
-        print(json.dumps(one(args.one)))
+        print(json.dumps(one(args.one, args.h_over_R)))
         return
+    thick = [side for side in args.sides if args.h_over_R * R_OVER_RP * side >= 1.0]
+    if not (args.h_over_R > 0) or thick:
+        ap.error(f"--h-over-r = {args.h_over_R:g}: h = h/R x R must be positive and below "
+                 f"the lattice spacing 1 at every size (reached at R_p = "
+                 f"{', '.join(map(str, thick)) or '-'})")
     import numpy as np
 
     from compare.scene.output import provenance
 
     runs, against = [], []
     for side in args.sides:
-        runs.append(run_size(side, args.timeout))
+        runs.append(run_size(side, args.timeout, h_over_R=args.h_over_R))
         print(f"R_p = {side}: {describe(runs[-1])}", flush=True)
         if args.against is not None:
-            against.append(run_size(side, args.timeout, args.against))
+            against.append(run_size(side, args.timeout, args.against, args.h_over_R))
             print(f"R_p = {side} ({args.against}): {describe(against[-1])}", flush=True)
     ok = [r for r in runs if "failed" not in r and r["converged"]]
     fit, memory = fits(ok)
-    out = dict(R_over_Rp=R_OVER_RP, h_over_R=H_OVER_R, epsilon=EPSILON, runs=runs, fit=fit,
+    out = dict(R_over_Rp=R_OVER_RP, h_over_R=args.h_over_R, epsilon=EPSILON, runs=runs, fit=fit,
                memory_fit=memory, provenance=provenance())
     if args.against is not None:
         out["against"] = dict(tree=str(args.against), runs=against, ratios=[
