@@ -22,6 +22,7 @@ from compare.measures.curvature import (
     vertex_areas,
 )
 from compare.measures.shape import lifted_regions, rim_gap
+from dcone.topology import boundary_edges
 
 PAPER_R = 38.0  # the paper's regions below are given at R = 38 a
 SECTOR = (5 * np.pi / 6, 7 * np.pi / 6)  # around OP, 5 pi / 6 from the buckled axis
@@ -66,11 +67,13 @@ def inscribed_radius(reference, triangles) -> float:
     float
         The smallest distance (a) from the origin to an edge of one triangle only.
     """
-    tri = np.asarray(triangles, dtype=np.int64)
-    edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
-    edges, count = np.unique(edges, axis=0, return_counts=True)
+    edges = boundary_edges(np.asarray(triangles))
     ref = np.asarray(reference, dtype=float)[:, :2]
-    a, b = ref[edges[count == 1, 0]], ref[edges[count == 1, 1]]
+    return _apex_distance(ref[edges[:, 0]], ref[edges[:, 1]])
+
+
+def _apex_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """The smallest distance from the origin to the segments a_i b_i, (B, 2) each."""
     d = b - a
     t = np.clip(-np.einsum("ij,ij->i", a, d) / np.einsum("ij,ij->i", d, d), 0.0, 1.0)
     return float(np.min(np.linalg.norm(a + t[:, None] * d, axis=1)))
@@ -107,7 +110,7 @@ def sector_band_interior(deficit, reference, triangles, R, axis_deg) -> dict:
 
     over the vertices S with 20 s <= r < min(59 s, 0.9 r_edge) and theta in
     [5 pi/6, 7 pi/6] from the buckled axis: the paper's sector band without the
-    free edge's layer, whose K depends on the Gaussian modulus.
+    free edge's own Gaussian curvature (its layer and its boundary deficits).
 
     Parameters
     ----------
@@ -555,9 +558,7 @@ def continuum_region_integrals(slope, R, axis_deg, outline, reference=None, tria
     outline = np.asarray(outline, dtype=float)
     named = paper_regions(R / PAPER_R)
     # bands A_j = [(j - 1) w, j w) out to the inscribed radius: differences of disks
-    edge = np.roll(outline, -1, axis=0) - outline
-    inscribed = float(np.min(np.abs(edge[:, 0] * outline[:, 1] - edge[:, 1] * outline[:, 0])
-                             / np.linalg.norm(edge, axis=1)))
+    inscribed = _apex_distance(outline[:, :2], np.roll(outline, -1, axis=0)[:, :2])
     nb = int(np.floor(inscribed / band_width))
     # the sector band inside the sheet last, after the paper's regions and the disks
     named_all = dict(named, sector_band_interior=interior_sector_band(R / PAPER_R, inscribed))
