@@ -306,11 +306,56 @@ class FvKAssembler:
         return self._const
 
 
+def circle_facet_quadrature(facet_basis, radius: float) -> np.ndarray:
+    r"""Move a facet basis's quadrature from the rim's chords onto the rim circle, in place.
+
+    The mesh carries the rim circle :math:`\rho = R` as a polygon of straight
+    facets between vertices on the circle; a chord's quadrature points lie up to
+    its sagitta :math:`\ell^2 / 8R` inside the circle, so that the contact
+    would act on a polygon that changes with every refinement of the rim. Each
+    facet's rule is mapped to its arc instead: the rule's fractions t of the
+    chord become angles :math:`\theta = \theta_a + t\,(\theta_b - \theta_a)`
+    between the facet's end vertices, the points
+    :math:`R(\cos\theta, \sin\theta)` and the lengths
+    :math:`ds = R\,|\theta_b - \theta_a|\,W_q` (exact for the arc length). The
+    basis values there are those of each facet's own element (``tind``),
+    continued the sagitta past its edge: the unknowns and their connectivity
+    stay those of the chord's element.
+
+    Parameters
+    ----------
+    facet_basis : skfem FacetBasis
+        On the rim's facets; its ``basis`` and ``dx`` are replaced.
+    radius : float
+        R, the circle's radius about the origin (length).
+
+    Returns
+    -------
+    (2, F, Q) array
+        The quadrature points on the circle.
+    """
+    fb = facet_basis
+    m = fb.mesh
+    a = m.p[:, m.facets[0, fb.find]][:, :, None]  # (2, F, 1)
+    b = m.p[:, m.facets[1, fb.find]][:, :, None]
+    x = np.asarray(fb.mapping.G(fb.X, find=fb.find))  # (2, F, Q) on the chords
+    t = np.sum((x - a) * (b - a), axis=0) / np.sum((b - a) ** 2, axis=0)
+    ta, tb = np.arctan2(a[1], a[0]), np.arctan2(b[1], b[0])
+    span = (tb - ta + np.pi) % (2 * np.pi) - np.pi  # (F, 1), the short way round
+    theta = ta + t * span
+    X = radius * np.array([np.cos(theta), np.sin(theta)])
+    Y = fb.mapping.invF(X, tind=fb.tind)
+    fb.basis = [fb.elem.gbasis(fb.mapping, Y, j, tind=fb.tind) for j in range(fb.Nbfun)]
+    fb.dx = radius * np.abs(span) * np.broadcast_to(fb.W, (fb.nelems, fb.W.shape[-1]))
+    return X
+
+
 class RimContact:
     r"""The rim's unilateral contact penalty with its basis values tabulated once.
 
-    :math:`U = \tfrac{k_r}{2}\int_{rim} \max(w - h_r, 0)^2\,ds` over the rim's
-    mesh edges, on the facet basis's quadrature. The w values at the rim's
+    :math:`U = \tfrac{k_r}{2}\int_{rim} \max(w - h_r, 0)^2\,ds` over the rim
+    circle, on the facet basis's quadrature (mapped onto the circle by
+    :func:`circle_facet_quadrature`). The w values at the rim's
     quadrature points are one sparse product ``B x`` (B: (F Q, N), the w part
     of every basis function there), so the energy and the gradient
     :math:`k_r B^T (ds \cdot gap)` are a few sparse products, and the tangent

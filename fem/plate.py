@@ -158,6 +158,7 @@ class FvKPlate:
         lag_degree, plate_element, default_order = ELEMENTS[model.element]
         Lag = {2: ElementTriP2, 3: ElementTriP3, 4: ElementTriP4}[lag_degree]
         from fem.argyris import ArgyrisElement
+        from fem.assembly import circle_facet_quadrature
 
         Plate = {"morley": ElementTriMorley, "argyris": ArgyrisElement}[plate_element]
         self.conforming = plate_element == "argyris"
@@ -198,13 +199,15 @@ class FvKPlate:
         self._push_load = self._push_load_of(model.force)
         if model.rim_model not in RIM_MODELS:
             raise ValueError(f"rim.model must be one of {RIM_MODELS}, got {model.rim_model!r}")
-        self.rim_basis = None
+        self.rim_basis = self.rim_points = None
         if model.rim_model == "penalty" and model.rim_radius is not None and \
                 len(mesh.rim_edges) and model.rim_stiffness > 0:
             # the same element instance: its per-mesh basis data is set up once
             self.rim_basis = FacetBasis(m, elem,
                                         facets=self.facets_of(mesh.rim_edges),
                                         intorder=intorder)
+            # the contact on the circle itself, not on the mesh's polygon
+            self.rim_points = circle_facet_quadrature(self.rim_basis, model.rim_radius)
             self._carry(self.rim_basis)
         self.fixed = self._fixed_dofs()
         self.free = np.setdiff1d(np.arange(self.N), self.fixed)

@@ -427,7 +427,7 @@ def rim_reaction_per_azimuth(plate, x: np.ndarray, bins: int | None = None,
             total += np.histogram(theta.ravel(), edges, weights=val.ravel())[0]
     elif getattr(plate, "rim", None) is not None:
         rim = plate.rim
-        X = np.asarray(plate.rim_basis.global_coordinates())  # (2, F, Q)
+        X = plate.rim_points  # (2, F, Q), on the rim circle
         line = rim.stiffness * rim.gap(x) * rim.ds  # force on each point's share of the rim
         val = line if component == "norm" else -line
         theta = np.arctan2(X[1], X[0])

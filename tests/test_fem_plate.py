@@ -147,6 +147,29 @@ def test_tabulated_rim_contact_equals_the_scikit_fem_forms(element):
     assert np.array_equal(plate.hessian(x).indices, plate.hessian(0.0 * x).indices)
 
 
+@pytest.mark.parametrize("element", ["p3-morley", "p3-argyris"])
+def test_rim_contact_acts_on_the_circle_not_its_polygon(element):
+    # w = delta + beta (r^2 - R_rim^2) lies in both elements' spaces and equals
+    # delta on the rim circle exactly, so the penalty energy is k delta^2 pi R_rim
+    # (1/2 k delta^2 times the circle's length 2 pi R_rim) to round-off. On the
+    # mesh's chords, inside the circle where w is higher, it is 4 % lower here
+    from fem.assembly import l2_project
+    from fem.plate import FvKPlate
+
+    R_rim, k, delta, beta = 0.6, 50.0, 0.01, 0.5
+    mesh = sheet_mesh("disk", R, R_rim, 0.15)
+    model = PlateModel(young_2d=3.0, poisson=NU, bending=0.01, edge_bending="free",
+                       edge_inplane="free", rim_radius=R_rim, rim_height=0.0,
+                       rim_stiffness=k, element=element)
+    plate = FvKPlate(mesh, model)
+    assert np.allclose(np.hypot(*plate.rim_points), R_rim, rtol=0, atol=1e-14)
+    assert plate.rim.ds.sum() == pytest.approx(2 * np.pi * R_rim, rel=1e-13)
+    x = np.zeros(plate.N)
+    x[plate.w_dofs] = l2_project(plate.basis.split_bases()[1],
+                                 lambda q: delta + beta * (q[0] ** 2 + q[1] ** 2 - R_rim**2))
+    assert plate.rim.energy(x) == pytest.approx(k * delta**2 * np.pi * R_rim, rel=1e-9, abs=0)
+
+
 # large deflection: clamped, in-plane immovable plate, h/R = 0.01, against the
 # independent axisymmetric FvK solution (fem/axisymmetric.py: solve_bvp on the radial
 # equations, no code shared with the plate)
