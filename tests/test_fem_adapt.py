@@ -140,19 +140,20 @@ def test_adaptive_paper_dcone_meets_its_tolerance(paper_adaptive):
     assert result["parameters"]["mesh_size"] == 6.0
     assert result["lifted_regions"] == 1
     # within the tolerance of the reference: the same ladder continued to
-    # 175,312 dofs (benchmarks/bench_adaptive.py --symmetry mirror, stored in
-    # benchmarks/data/adaptive_paper.json; docs/benchmarks.md), whose own last
-    # changes are <= 0.63 % of each scale
+    # 273,695 dofs (benchmarks/bench_adaptive.py --symmetry mirror, stored in
+    # benchmarks/data/adaptive_mirror.json; docs/benchmarks.md), whose own
+    # last changes are <= 1.2 % of each scale
     for name, ref in REFERENCE.items():
         value, scale = ad["levels"][-1]["quantities"][name]
         assert abs(value - ref) / scale <= 0.02, name
 
 
-# the finest level of the mirror paper reference (benchmarks/data/adaptive_paper.json)
-REFERENCE = dict(energy=1.836703e-3, push_force=1.155389e-3, sector_band_int_K=-7.37644e-4,
-                 sector_band_int_abs_K=2.417102e-3, core_int_K=-1.676937e-4,
-                 core_int_abs_K=0.1137115, rim_region_int_K=-2.744113e-3,
-                 rim_region_int_abs_K=3.018951e-2)
+# the finest level of the mirror paper reference
+# (benchmarks/data/adaptive_mirror.json)
+REFERENCE = dict(energy=1.836517e-3, push_force=1.155262e-3, sector_band_int_K=-7.168658e-4,
+                 sector_band_int_abs_K=2.418856e-3, core_int_K=-1.992463e-4,
+                 core_int_abs_K=0.1138945, rim_region_int_K=-2.737907e-3,
+                 rim_region_int_abs_K=3.021238e-2)
 
 
 def test_adaptive_mesh_puts_its_elements_where_the_sheet_bends(paper_adaptive):
