@@ -431,7 +431,7 @@ def _adapt(p: SceneParams, mat: dict, res, history: list, callback, full: float,
         The rim penalty on the last mesh.
     """
     from fem.adapt import sequence_errors, triangle_sizes
-    from fem.points import transfer
+    from fem.points import PlateField, transfer
 
     quantities = quantities or level_quantities
     rule = _size_rule(p, p.mesh.mesh_size)
@@ -453,9 +453,12 @@ def _adapt(p: SceneParams, mat: dict, res, history: list, callback, full: float,
         levels[-1]["indicator"] = eta["total"]
         # one problem on every level: the first level's rim penalty, not one
         # stiffened with each level's rim elements (fem.rim_stiffness's rule)
-        new, k_rim = _stage_plate(p, mat, first_rim, 1.0, lmesh, None)
-        x0 = transfer(res.plate, res.x, new)
+        # the solved level's fields alone (not its plate) while the next is built
+        source = PlateField.of(res.plate, res.x)
         _release(res)
+        new, k_rim = _stage_plate(p, mat, first_rim, 1.0, lmesh, None)
+        x0 = transfer(source, None, new)
+        del source
         best, nit, chords, _ = _best_of_starts(p, new, lmesh, [x0], [None], callback, full)
         seconds = time.perf_counter() - t0
         history.append(dict(mesh_size=None, level=k, dofs=int(new.N), iterations=nit,
@@ -485,8 +488,8 @@ def _adapt(p: SceneParams, mat: dict, res, history: list, callback, full: float,
 
 
 def _release(res) -> None:
-    """Let go of a solved level's plate and Newton factor while the next level
-    solves (two Argyris plates and a factor at once set the ladder's peak
+    """Let go of a solved level's plate and Newton factor before the next level
+    is built (two Argyris plates and a factor at once set the ladder's peak
     memory), keeping the mesh and model that rebuild it (:func:`_restore`)."""
     res.factorization = None
     res.plate_source = (res.plate.mesh, res.plate.model)

@@ -622,13 +622,10 @@ ROTATION_SHIFT = 1e-14
 
 # Chord steps per Newton step (``newton_minimize(max_chord=...)``) where the
 # d-cone's fold is free to slide in azimuth -- the full sheet with a free
-# in-plane edge (``has_rotation_mode``) -- on plates of at least CHORD_DOFS free
-# dofs; none elsewhere (``max_chord=None``). The slow slide to the fold's
-# equilibrium azimuth is the soft, anharmonic valley where the lattice's chord
-# steps pay, and a factorisation's cost grows faster with the dofs than a
-# solve's and a gradient's: the measured crossover lies between 43k and 57k free
-# dofs (docs/benchmarks.md, "Chord steps on the full sheet").
-CHORD_DOFS = 50_000
+# in-plane edge (``has_rotation_mode``); none elsewhere (``max_chord=None``).
+# The slow slide to the fold's equilibrium azimuth is the soft, anharmonic
+# valley where the lattice's chord steps pay; its length, not the plate's size,
+# decides (docs/benchmarks.md, "Chord steps on the full sheet").
 CHORD_STEPS = 50
 
 
@@ -654,8 +651,8 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     (its set-up, the precomputed basis data, is the costly part). ``max_chord``:
     chord steps per Newton step (:func:`dcone.newton.newton_minimize`); None:
     ``CHORD_STEPS`` on a plate with the in-plane rotation mode (the full sheet
-    with a free in-plane edge, where a d-cone's fold slides in azimuth) of at
-    least ``CHORD_DOFS`` free dofs, else none. ``factor_precision``: of the
+    with a free in-plane edge, where a d-cone's fold slides in azimuth), else
+    none. ``factor_precision``: of the
     Newton steps' factorisations (:func:`dcone.newton.newton_minimize`).
 
     Returns
@@ -676,8 +673,7 @@ def solve_plate(mesh: SheetMesh, model: PlateModel, x0=None, gtol=None, maxiter=
     if gtol is None:
         gtol, floor = default_gtol(plate, x), 1e3
     if max_chord is None:
-        slides = plate.has_rotation_mode and len(plate.free) >= CHORD_DOFS
-        max_chord = CHORD_STEPS if slides else 0
+        max_chord = CHORD_STEPS if plate.has_rotation_mode else 0
     max_chord = int(max_chord)
     res = newton_minimize(fun, x[plate.free], gtol=gtol, maxiter=maxiter,
                           eig_check=eig_check, callback=callback, backend=backend,

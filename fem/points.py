@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -84,6 +86,41 @@ def field_at(basis, dofs: np.ndarray, mirror: bool = False, finder=None):
     return f
 
 
+def component_basis(basis, k: int, intorder: int | None = None):
+    """Component ``k`` of a plate's composite basis alone (as
+    ``basis.split_bases()[k]``: 0 the vector u, 1 the w), on the basis's own
+    quadrature or a rule of order ``intorder``. One component's tables at a
+    time, where ``split_bases`` tabulates all of them at once."""
+    from skfem import CellBasis
+
+    elem = basis.elem.elems[k]
+    if intorder is not None:
+        return CellBasis(basis.mesh, elem, basis.mapping, intorder=intorder)
+    return CellBasis(basis.mesh, elem, basis.mapping, quadrature=basis.quadrature)
+
+
+@dataclass
+class PlateField:
+    """A solved plate's u and w as fields to evaluate anywhere on its sheet, without
+    the plate: its bases on one quadrature point an element (point evaluation
+    needs the mesh, the elements and the dofs, not the tables), so that the
+    plate itself can be let go of before the next one is built.
+
+    ``u``, ``w``: callables, points (2, n) -> (2, n) and (1, n) (:func:`field_at`).
+    """
+
+    u: object
+    w: object
+
+    @classmethod
+    def of(cls, plate, x: np.ndarray) -> PlateField:
+        finder = triangle_finder(plate.skmesh)
+        mirror = plate.mesh.is_half
+        iu, iw = plate.basis.split_indices()
+        return cls(u=field_at(component_basis(plate.basis, 0, 1), x[iu], mirror, finder),
+                   w=field_at(component_basis(plate.basis, 1, 1), x[iw], mirror, finder))
+
+
 def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:
     """A plate state carried onto another mesh of the same sheet (L2 projections).
 
@@ -94,8 +131,12 @@ def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:
 
     Parameters
     ----------
-    plate_from, plate_to : fem.plate.FvKPlate
-    x_from : (N_from,) array
+    plate_from : fem.plate.FvKPlate, or PlateField
+        The solved plate, or its fields (:meth:`PlateField.of`, which lets the
+        plate go before ``plate_to`` is built).
+    x_from : (N_from,) array or None
+        Its state (None with a :class:`PlateField`).
+    plate_to : fem.plate.FvKPlate
 
     Returns
     -------
@@ -103,25 +144,21 @@ def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:
     """
     from fem.assembly import l2_project
 
-    bu0, bw0 = plate_from.basis.split_bases()
-    iu0, iw0 = plate_from.basis.split_indices()
-    finder = triangle_finder(plate_from.skmesh)
-    mirror = plate_from.mesh.is_half
+    source = plate_from if isinstance(plate_from, PlateField) else PlateField.of(plate_from,
+                                                                                 x_from)
 
-    def sample(basis, dofs, vector):
-        f = field_at(basis, dofs, mirror, finder)
-
-        def at_quadrature(p):  # p (2, E, Q) -> (2, E, Q) or (E, Q)
+    def at_quadrature(f, vector):
+        def sample(p):  # p (2, E, Q) -> (2, E, Q) or (E, Q)
             v = f(np.reshape(p, (2, -1)))
             return v.reshape(((2,) if vector else ()) + np.shape(p)[1:])
 
-        return at_quadrature
+        return sample
 
-    bu1, bw1 = plate_to.basis.split_bases()
     iu1, iw1 = plate_to.basis.split_indices()
     x = np.zeros(plate_to.N)
-    x[iu1] = l2_project(bu1, sample(bu0, x_from[iu0], True))
-    x[iw1] = l2_project(bw1, sample(bw0, x_from[iw0], False))
+    # one component's tables at a time: at the ladder's last level they are GBs
+    x[iu1] = l2_project(component_basis(plate_to.basis, 0), at_quadrature(source.u, True))
+    x[iw1] = l2_project(component_basis(plate_to.basis, 1), at_quadrature(source.w, False))
     if plate_to.model.deflection is not None:
         x[plate_to.centre_w] = plate_to.model.deflection
     return x

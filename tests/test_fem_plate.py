@@ -329,10 +329,10 @@ def test_full_sheet_rotation_is_an_exact_zero_mode_and_the_search_starts_above_i
     assert seen["first_shift"] == ROTATION_SHIFT
 
 
-def test_chord_steps_where_the_fold_slides_on_a_large_plate(monkeypatch):
+def test_chord_steps_where_the_fold_slides(monkeypatch):
     # max_chord=None: CHORD_STEPS chord steps per Newton step on a plate with the
-    # in-plane rotation mode (a fold free in azimuth) of at least CHORD_DOFS free
-    # dofs; none on a smaller one or without the mode; an int is passed on
+    # in-plane rotation mode (a fold free in azimuth), whatever its size; none
+    # without the mode; an int is passed on
     from dataclasses import replace
 
     import dcone.newton
@@ -352,13 +352,11 @@ def test_chord_steps_where_the_fold_slides_on_a_large_plate(monkeypatch):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(dcone.newton, "newton_minimize", spy)
-    assert plate.has_rotation_mode and len(plate.free) < fp.CHORD_DOFS
-    solve_plate(mesh, model, plate=plate, maxiter=2)
-    monkeypatch.setattr(fp, "CHORD_DOFS", min(len(plate.free), len(immovable.free)))
+    assert plate.has_rotation_mode and not immovable.has_rotation_mode
     solve_plate(mesh, model, plate=plate, maxiter=2)
     solve_plate(mesh, immovable.model, plate=immovable, maxiter=2)
     solve_plate(mesh, model, plate=plate, maxiter=2, max_chord=7)
-    assert seen == [0, fp.CHORD_STEPS, 0, 7]
+    assert seen == [fp.CHORD_STEPS, 0, 7]
 
 
 def test_the_bending_energy_resolves_a_high_push_on_small_elements():

@@ -123,8 +123,7 @@ class Fem(_Strict):
     maxiter: int = Field(200, ge=1)
     chord_steps: Literal["auto"] | int = Field(
         "auto", description="chord steps per Newton step (int >= 0); auto: 50 on a full "
-                            "sheet with a free in-plane edge of >= fem.plate.CHORD_DOFS free "
-                            "dofs, else 0")
+                            "sheet with a free in-plane edge, else 0")
     symmetry: Literal["none", "mirror"] = "none"
     continuation: list[float] = Field(
         default_factory=list, description="coarser mesh sizes solved first, coarse to fine")
