@@ -8,6 +8,11 @@ import numpy as np
 import scipy.sparse as sp
 
 POINT_BLOCK = 100_000  # points evaluated at once by field_at
+# How far outside its nearest triangle a point carried between two meshes of
+# one sheet may lie, in barycentric units: two polygons of a curved outline (a
+# disk's edge) differ by the sagitta l^2 / 8 R_p, a fraction l / 8 R_p of an
+# element, and the field there is the triangle's polynomial continued
+TRANSFER_REACH = 0.1
 
 
 def triangle_finder(skmesh):
@@ -22,19 +27,21 @@ def triangle_finder(skmesh):
     return tri.get_trifinder()
 
 
-def point_values(basis, points: np.ndarray, finder=None) -> sp.coo_matrix:
+def point_values(basis, points: np.ndarray, finder=None, reach: float = 1e-6) -> sp.coo_matrix:
     """Sparse evaluation matrix of ``basis`` at ``points`` (2, n), as ``basis.probes``.
 
-    Rows are the components' values (component-major), columns the dofs.
-    Raises ValueError naming a point outside the mesh.
+    Rows are the components' values (component-major), columns the dofs. A
+    point outside the mesh is evaluated on its nearest triangle if it lies at
+    most ``reach`` outside it in barycentric coordinates (default: on it to
+    round-off); else ValueError names it.
     """
     x = np.asarray(points, dtype=float)
     finder = triangle_finder(basis.mesh) if finder is None else finder
     cells = np.asarray(finder(x[0], x[1]), dtype=np.int64)
     lost = np.flatnonzero(cells < 0)
     if len(lost):
-        # points on the outline that round-off put outside: the nearest
-        # triangle, accepted only if the point is on it to round-off
+        # points on the outline that round-off (or another polygon of a curved
+        # outline) put outside: the nearest triangle, within ``reach``
         from scipy.spatial import cKDTree
 
         m = basis.mesh
@@ -44,7 +51,7 @@ def point_values(basis, points: np.ndarray, finder=None) -> sp.coo_matrix:
             X = basis.mapping.invF(x[:, [i]][:, :, None], tind=row)[:, :, 0]
             bad = np.maximum.reduce([-X[0], -X[1], X[0] + X[1] - 1])
             j = int(np.argmin(bad))
-            if bad[j] > 1e-6:
+            if bad[j] > reach:
                 raise ValueError(f"point ({x[0, i]:.6g}, {x[1, i]:.6g}) is outside the mesh")
             cells[i] = row[j]
     local = basis.mapping.invF(x[:, :, np.newaxis], tind=cells)
@@ -56,8 +63,10 @@ def point_values(basis, points: np.ndarray, finder=None) -> sp.coo_matrix:
     return sp.coo_matrix((phis, (rows, cols)), shape=(comp * x.shape[1], basis.N))
 
 
-def field_at(basis, dofs: np.ndarray, mirror: bool = False, finder=None):
-    """A callable evaluating a scalar or 2-vector field of ``basis`` at points.
+def field_at(basis, dofs: np.ndarray, mirror: bool = False, finder=None,
+             reach: float = 1e-6):
+    """A callable evaluating a scalar or 2-vector field of ``basis`` at points
+    (``reach``: of :func:`point_values`).
 
     On a mirror half-sheet (``mirror``) a point with y < 0 is read at its image,
     and a vector field's second component changes sign there: the d-cone's w,
@@ -77,7 +86,7 @@ def field_at(basis, dofs: np.ndarray, mirror: bool = False, finder=None):
         # in blocks: the evaluation matrix and the basis tables behind it take
         # ~0.5 kB a point (an Argyris w), the ladder's peak memory in one piece
         blocks = [q[:, i:i + POINT_BLOCK] for i in range(0, max(q.shape[1], 1), POINT_BLOCK)]
-        v = np.concatenate([(point_values(basis, b, finder) @ dofs).reshape(-1, b.shape[1])
+        v = np.concatenate([(point_values(basis, b, finder, reach) @ dofs).reshape(-1, b.shape[1])
                             for b in blocks], axis=1)
         if len(v) == 2:
             v[1, flip] *= -1
@@ -104,7 +113,10 @@ class PlateField:
     """A solved plate's u and w as fields to evaluate anywhere on its sheet, without
     the plate: its bases on one quadrature point an element (point evaluation
     needs the mesh, the elements and the dofs, not the tables), so that the
-    plate itself can be let go of before the next one is built.
+    plate itself can be let go of before the next one is built. A point up to
+    :data:`TRANSFER_REACH` outside the plate's mesh (where another mesh of a
+    curved edge bulges past this one's polygon) takes its nearest triangle's
+    polynomial.
 
     ``u``, ``w``: callables, points (2, n) -> (2, n) and (1, n) (:func:`field_at`).
     """
@@ -117,8 +129,10 @@ class PlateField:
         finder = triangle_finder(plate.skmesh)
         mirror = plate.mesh.is_half
         iu, iw = plate.basis.split_indices()
-        return cls(u=field_at(component_basis(plate.basis, 0, 1), x[iu], mirror, finder),
-                   w=field_at(component_basis(plate.basis, 1, 1), x[iw], mirror, finder))
+        return cls(u=field_at(component_basis(plate.basis, 0, 1), x[iu], mirror, finder,
+                              TRANSFER_REACH),
+                   w=field_at(component_basis(plate.basis, 1, 1), x[iw], mirror, finder,
+                              TRANSFER_REACH))
 
 
 def transfer(plate_from, x_from: np.ndarray, plate_to) -> np.ndarray:

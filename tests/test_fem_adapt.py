@@ -239,3 +239,35 @@ def test_the_rim_cap_comes_down_to_the_boundary_layer_by_a_third_a_level():
     assert cap_of([], 2.0)[0] == pytest.approx(np.sqrt(0.102 * 38.0))
     # a rim size the user set is kept on every level
     assert cap_of(thin + ["fem.rim_size=1.5"], 1.5)[0] == pytest.approx(1.5)
+
+
+def test_transfer_between_two_polygons_of_a_disk_is_exact_on_quadratics():
+    # two meshes of one disk: the finer one's edge vertices and quadrature points
+    # bulge past the coarser one's polygon (by up to its sagitta), where the
+    # coarse triangle's polynomial is continued (fem.points.TRANSFER_REACH).
+    # Quadratic u and w lie in both spaces, so the carried state is exact
+    from fem.assembly import l2_project
+    from fem.mesh import sheet_mesh
+    from fem.plate import FvKPlate, PlateModel
+    from fem.points import PlateField, transfer
+
+    def w_of(q):
+        return 0.3 + 0.2 * q[0] - 0.1 * q[1] + 0.05 * q[0] * q[1] - 0.07 * q[1] ** 2
+
+    def u_of(q):
+        return np.array([0.01 * q[0] ** 2 - 0.02 * q[1], 0.03 * q[0] * q[1]])
+
+    model = PlateModel(young_2d=3.0, poisson=0.3, bending=0.01, element="p3-argyris")
+    coarse = FvKPlate(sheet_mesh("disk", 1.0, None, 0.4, core_size=0.2), model)
+    fine = FvKPlate(sheet_mesh("disk", 1.0, None, 0.17, core_size=0.1), model)
+    x = np.zeros(coarse.N)
+    bu, bw = coarse.basis.split_bases()
+    iu, iw = coarse.basis.split_indices()
+    x[iu], x[iw] = l2_project(bu, u_of), l2_project(bw, w_of)
+    moved = transfer(PlateField.of(coarse, x), None, fine)
+    p = fine.mesh.points.T
+    assert np.abs(fine.deflection_at_vertices(moved) - w_of(p)).max() < 1e-10
+    assert np.abs(fine.displacement_at_vertices(moved) - u_of(p).T).max() < 1e-10
+    # a point well outside the sheet is still refused
+    with pytest.raises(ValueError, match="is outside the mesh"):
+        PlateField.of(coarse, x).w(np.array([[1.3], [0.0]]))

@@ -37,7 +37,7 @@ def test_fem_paper_dcone_converges_with_one_fold(fem_paper):
 @pytest.mark.slow
 def test_rim_penalty_does_not_change_the_answer():
     # the stated rule k = 1e4 D / l^3 against 10x stiffer and 10x softer: the
-    # reaction and energies agree within 0.5 % (the penetration ~ 1/k is below 1e-4 h)
+    # reaction and energies agree within 0.5 % (the penetration ~ 1/k stays far below h)
     out = {}
     for factor in (0.1, 1.0, 10.0):
         scene = load_scene(preset="small", model="fem", overrides=["fem.mesh_size=2.0"])
@@ -71,7 +71,8 @@ def test_mirror_symmetry_on_the_same_mesh():
     from fem.dcone import core_size
     from fem.mesh import mirrored_mesh, sheet_mesh
 
-    base = ["sheet.shape=disk", "sheet.size=52", "fem.mesh_size=4.0", "start.half_width=1.0"]
+    base = ["sheet.shape=disk", "sheet.size=52", "fem.mesh_size=4.0", "start.half_width=1.0",
+            "fem.refinement=fixed"]
     half = load_scene(preset="paper", model="fem", overrides=[*base, "fem.symmetry=mirror"])
     rm, _ = run_fem(half)
     # the half scene's own mesh (rim at mesh/3, the punch's circle and core size)
