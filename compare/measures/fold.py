@@ -785,11 +785,18 @@ def fold_summary(reference, deformed, triangles, R, epsilon, axis_deg, rim_azimu
         ``cone_bending_integral`` and ``isometry_defect`` (the medians over
         the profile's radii: outside the core the cone's profile does not
         depend on r), ``aperture_force_deg`` and ``rim_force_peaks_deg`` (the
-        two peaks from the axis; None without the rim force).
+        two peaks from the axis; None without the rim force). All None where
+        the surface is no cone about the push (its generators' azimuth does
+        not increase with the material one: a sheet pushed through the rim).
     """
     axis = 0.0 if axis_deg is None else float(axis_deg)
     radii = measurable_radii(reference, triangles, R)
-    prof = fold_profile(reference, deformed, R, epsilon, axis, radii=radii, triangles=triangles)
+    try:
+        prof = fold_profile(reference, deformed, R, epsilon, axis, radii=radii,
+                            triangles=triangles)
+    except ValueError:
+        return dict.fromkeys(("fold_profile", "aperture_profile_deg", "cone_bending_integral",
+                              "isometry_defect", "aperture_force_deg", "rim_force_peaks_deg"))
     ps = prof["profiles"]
     out = dict(
         fold_profile=prof,
