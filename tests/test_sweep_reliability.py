@@ -392,3 +392,26 @@ def test_sweep_argument_help_keeps_its_table_names():
     assert res.exit_code == 0
     assert "sweep TOML file with base, set and grid tables" in res.output
     assert "base, ," not in res.output
+
+
+def test_a_result_cascaded_onto_a_cancelled_future_is_not_reported():
+    # dask's executor sets a finished task's result on its concurrent future from
+    # an event-loop callback; while the sweep cancels them (Ctrl-C, SIGTERM) that
+    # can meet a cancelled future, which the loop would log with a traceback
+    import logging
+    import sys
+    from concurrent.futures import Future, InvalidStateError
+
+    from compare.scene.sweep import _DropCancelledCascade
+
+    f = Future()
+    f.cancel()
+    try:
+        f.set_result(1)
+    except InvalidStateError:
+        race = logging.LogRecord("tornado.application", logging.ERROR, "", 0,
+                                 "Exception in callback", None, sys.exc_info())
+    other = logging.LogRecord("tornado.application", logging.ERROR, "", 0,
+                              "Exception in callback", None, None)
+    assert not _DropCancelledCascade().filter(race)
+    assert _DropCancelledCascade().filter(other)

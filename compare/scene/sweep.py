@@ -267,6 +267,28 @@ class _DropCancelled(logging.Filter):
         return "ended with CancelledError" not in record.getMessage()
 
 
+class _DropCancelledCascade(logging.Filter):
+    """Drop the event loop's report of a result cascaded onto a future the sweep
+    had cancelled: dask's executor sets each finished task's result on its
+    concurrent future from a callback, and a task that finishes while the
+    futures are being cancelled (Ctrl-C, SIGTERM) meets one already cancelled
+    (``InvalidStateError: CANCELLED``). Expected then, so not printed."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from concurrent.futures import InvalidStateError
+
+        exc = record.exc_info[1] if record.exc_info else None
+        return not (isinstance(exc, InvalidStateError) and "CANCELLED" in str(exc))
+
+
+def _quiet_cancel() -> None:
+    """Before the sweep cancels its dask futures: not a traceback for the race
+    :class:`_DropCancelledCascade` describes."""
+    log = logging.getLogger("tornado.application")
+    if not any(isinstance(f, _DropCancelledCascade) for f in log.filters):
+        log.addFilter(_DropCancelledCascade())
+
+
 def _setup_dask_workers(client) -> None:
     """Make the LocalCluster's workers (also restarted ones) ignore SIGINT and
     die with the process that started them.
@@ -447,6 +469,7 @@ def make_executor(spec: str):
                     # the scheduler's and nannies' warnings about the cancelled and
                     # killed workers are expected after Ctrl-C, not news
                     logging.getLogger("distributed").setLevel(logging.ERROR)
+                    _quiet_cancel()
                     ex.shutdown(wait=False)  # cancels the submitted futures
                 client.close()
                 cluster.close()
@@ -457,6 +480,7 @@ def make_executor(spec: str):
 
             def close_client(cancel=False):
                 if cancel:
+                    _quiet_cancel()
                     ex.shutdown(wait=False)
                 client.close()
 
