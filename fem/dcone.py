@@ -451,11 +451,11 @@ def _adapt(p: SceneParams, mat: dict, res, history: list, callback, full: float,
         t0 = time.perf_counter()
         lmesh, eta = _adapted_mesh(p, res, rule)
         levels[-1]["indicator"] = eta["total"]
-        # one problem on every level: the first level's rim penalty, not one
-        # stiffened with each level's rim elements (fem.rim_stiffness's rule)
         # the solved level's fields alone (not its plate) while the next is built
         source = PlateField.of(res.plate, res.x)
         _release(res)
+        # one problem on every level: the first level's rim penalty, not one
+        # stiffened with each level's rim elements (fem.rim_stiffness's rule)
         new, k_rim = _stage_plate(p, mat, first_rim, 1.0, lmesh, None)
         x0 = transfer(source, None, new)
         del source
