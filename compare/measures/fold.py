@@ -160,13 +160,18 @@ def _half_spans(xy: np.ndarray, tri: np.ndarray, radii: np.ndarray, delta: float
     return np.array(out)
 
 
+class NotACone(ValueError):
+    """The surface is no cone about the push: its generators' azimuth does not
+    increase with the material one."""
+
+
 def _to_deformed_azimuth(theta: np.ndarray, T: np.ndarray, axis_deg: float) -> np.ndarray:
     """Tangents of densely sampled rays (in material order) interpolated, per
     component and periodically, to the bins ``theta`` of the generators' own
     azimuth ``atan2(T_y, T_x)``."""
     gen = np.degrees(np.unwrap(np.arctan2(T[:, 1], T[:, 0]))) - axis_deg
     if not np.all(np.diff(gen) > 0):
-        raise ValueError("the generators' azimuth does not increase with the material one")
+        raise NotACone("the generators' azimuth does not increase with the material one")
     return np.column_stack([np.interp(theta, gen, T[:, j], period=360.0) for j in range(3)])
 
 
@@ -794,7 +799,7 @@ def fold_summary(reference, deformed, triangles, R, epsilon, axis_deg, rim_azimu
     try:
         prof = fold_profile(reference, deformed, R, epsilon, axis, radii=radii,
                             triangles=triangles)
-    except ValueError:
+    except NotACone:
         return dict.fromkeys(("fold_profile", "aperture_profile_deg", "cone_bending_integral",
                               "isometry_defect", "aperture_force_deg", "rim_force_peaks_deg"))
     ps = prof["profiles"]
