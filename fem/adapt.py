@@ -64,9 +64,8 @@ def _recovery(plate):
     (its Hessian is cubic), P1 for Morley (constant)."""
     from skfem import Basis, ElementTriP1, ElementTriP3
 
-    bw = plate.basis.split_bases()[1]
     elem = ElementTriP3() if plate.conforming else ElementTriP1()
-    return Basis(plate.skmesh, elem, quadrature=(bw.X, bw.W))
+    return Basis(plate.skmesh, elem, quadrature=plate.basis.quadrature)
 
 
 def _project(basis, fields: np.ndarray) -> np.ndarray:

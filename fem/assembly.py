@@ -592,10 +592,11 @@ def constant_dofs(basis) -> np.ndarray:
     """The dofs (N,) of the state u = 0, w = 1 of a mixed (u, w) basis: 1 at w's
     value dofs, 0 at its derivative dofs and at u's (the L2 projection of 1,
     rounded: every element here has point-value and derivative dofs)."""
-    _, bw = basis.split_bases()
+    from fem.points import component_basis
+
     _, iw = basis.split_indices()
     out = np.zeros(basis.N)
-    out[iw] = np.round(l2_project(bw, lambda x: np.ones_like(x[0])))
+    out[iw] = np.round(l2_project(component_basis(basis, 1), lambda x: np.ones_like(x[0])))
     return out
 
 

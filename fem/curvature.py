@@ -42,8 +42,9 @@ def recovered_slope(plate, x: np.ndarray):
     from skfem.helpers import dot
 
     from dcone.linalg import factorize
+    from fem.points import component_basis
 
-    bw = plate.basis.split_bases()[1]
+    bw = component_basis(plate.basis, 1)
     iw = plate.basis.split_indices()[1]
     # g on the plate's own quadrature points (exact for the mass matrix and the
     # load with both P2 and P3 plates), so the Morley slope is used as it is

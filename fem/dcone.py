@@ -612,7 +612,9 @@ def _penetration(p: SceneParams, res, w) -> float:
 
 def element_hessian_K(plate, x) -> np.ndarray:
     """det(grad grad w) of the deflection field per triangle (mean over quadrature points)."""
-    bw = plate.basis.split_bases()[1]
+    from fem.points import component_basis
+
+    bw = component_basis(plate.basis, 1)
     iw = plate.basis.split_indices()[1]
     hess = bw.interpolate(x[iw]).hess  # (2, 2, E, Q)
     return (hess[0, 0] * hess[1, 1] - hess[0, 1] * hess[1, 0]).mean(axis=1)
